@@ -1,0 +1,1 @@
+"""The evolved brain: CPG, ANN, genome and fitness. Pure numpy; knows no body."""

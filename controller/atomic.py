@@ -1,0 +1,48 @@
+"""Write files atomically: a temp file beside the target, then one rename.
+
+A crash or Ctrl-C mid-write leaves the old file (or none), never half a file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from controller.errors import TrexError
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iterator[Path]:
+    """Yield a temp path to write; on success it replaces `path` in one rename.
+
+    `suffix` keeps the extension for writers that infer the format from it
+    (matplotlib, numpy's savez which appends ``.npz``).
+    """
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise TrexError(f"cannot write {target}: folder {directory} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{target.name}.", suffix=suffix or target.suffix, dir=directory
+        )
+    except OSError as e:
+        raise TrexError(f"cannot write {target}: {e.strerror}; choose a writable path") from None
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, target)
+    except OSError as e:
+        raise TrexError(f"cannot write {target}: {e.strerror}") from None
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)

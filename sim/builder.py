@@ -1,0 +1,318 @@
+"""One parameterised MjSpec builder for every T. rex variant (full size or scaled rig).
+
+Frame convention: x forward (the facing direction at reset), y to the animal's left,
+z up. The leg hinges turn about +y, so a positive hip angle swings the leg backwards
+(extension) and a positive knee angle folds the shin back, as in a bird's leg. Joint
+zero is the straight, vertical leg; the standing pose is the keyframe ``stand``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from sim.morphology import Morphology
+
+SIDES = ("left", "right")
+DESTINATION_AHEAD_M = 15.0  # the paper's destination, at full size
+STAND_KEY = "stand"
+TORSO_BODY = "torso"
+TORSO_SITE = "torso_centre"
+EYE_SITES = ("eye_left", "eye_right")
+DESTINATION_SITE = "destination"
+
+
+class BuiltModel(NamedTuple):
+    """A compiled variant with the facts the rest of the code needs about it."""
+
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    morphology: Morphology
+    scale: float
+    joint_names: tuple[str, ...]
+    destination: np.ndarray  # world position, shape (3,)
+    height_band_m: tuple[float, float]  # torso-centre band, scaled
+
+
+def joint_names(morph: Morphology) -> tuple[str, ...]:
+    """Actuated joints in the fixed order used everywhere (left leg first)."""
+    return tuple(f"{side}_{j.name}" for side in SIDES for j in morph.joints)
+
+
+def _quat_about_y(angle: float) -> list[float]:
+    return [math.cos(angle / 2), 0.0, math.sin(angle / 2), 0.0]
+
+
+def _quat_about_z(angle: float) -> list[float]:
+    return [math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)]
+
+
+def _capsule(body: mujoco.MjsBody, name: str, a, b, radius: float, mass: float, **kw):
+    return body.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[*a, *b],
+        size=[radius, 0, 0],
+        mass=mass,
+        contype=1,
+        conaffinity=0,
+        **kw,
+    )
+
+
+class _Scaled:
+    """Froude scaling of the full-size numbers: L·s, M·s³, torque·s⁴, time·√s."""
+
+    def __init__(self, s: float):
+        self.s = s
+
+    def length(self, x: float) -> float:
+        return x * self.s
+
+    def mass(self, m: float) -> float:
+        return m * self.s**3
+
+    def torque(self, t: float) -> float:  # also N·m/rad stiffness
+        return t * self.s**4
+
+    def damping(self, d: float) -> float:  # N·m·s/rad
+        return d * self.s**4.5
+
+    def inertia(self, i: float) -> float:
+        return i * self.s**5
+
+
+def _upper_body_com_x(m: Morphology, tail_pitch: float) -> float:
+    """Centre of mass (x, torso frame) of torso, neck, head and tail at full size."""
+    p = math.radians(m.neck_pitch_deg)
+    neck_start = m.torso_half_length
+    neck_com = neck_start + 0.5 * m.neck_length * math.cos(p)
+    head_com = neck_start + m.neck_length * math.cos(p) + 0.5 * m.head_length
+    tail_com = -m.torso_half_length - 0.45 * m.tail_length * math.cos(tail_pitch)
+    moments = m.neck_mass * neck_com + m.head_mass * head_com + m.tail_mass * tail_com
+    return moments / (m.torso_mass + m.neck_mass + m.head_mass + m.tail_mass)
+
+
+def _stand_heights(m: Morphology) -> tuple[float, float]:
+    """Full-size (torso-centre height, hip height) of the standing pose."""
+    phi = math.radians(m.stance_flex_deg)
+    hip_z = m.foot_thickness + (m.thigh_length + m.shin_length) * math.cos(phi) + 0.01
+    return hip_z + m.hip_drop, hip_z
+
+
+def _tail_segment_radius(m: Morphology, i: int) -> float:
+    """Capsule radius of tail segment i (full size): the mean of its two end radii."""
+    taper = m.tail_radius_tip - m.tail_radius_root
+    return m.tail_radius_root + taper * (i + 0.5) / m.tail_segments
+
+
+def _tail_pitch(m: Morphology, torso_z: float) -> float:
+    """Downward slope of the tail (rad); by default so that its tip rests on the ground."""
+    if m.tail_pitch_deg is not None:
+        return math.radians(-m.tail_pitch_deg)
+    tip_r = _tail_segment_radius(m, m.tail_segments - 1)
+    return math.asin(min(1.0, (torso_z - tip_r) / m.tail_length))
+
+
+def _add_head_and_neck(torso: mujoco.MjsBody, m: Morphology, k: _Scaled) -> None:
+    p = math.radians(m.neck_pitch_deg)
+    start = (k.length(m.torso_half_length), 0.0, 0.0)
+    end = (
+        start[0] + k.length(m.neck_length * math.cos(p)),
+        0.0,
+        k.length(m.neck_length * math.sin(p)),
+    )
+    _capsule(torso, "neck", start, end, k.length(m.neck_radius), k.mass(m.neck_mass))
+    head = torso.add_body(name="head", pos=list(end))
+    hl, hr = k.length(m.head_length), k.length(m.head_radius)
+    _capsule(head, "skull", (0, 0, 0), (hl, 0, 0), hr, k.mass(m.head_mass))
+    yaw = math.radians(m.eye_yaw_deg)
+    for side, sign in zip(SIDES, (1.0, -1.0), strict=True):
+        head.add_site(
+            name=f"eye_{side}",
+            pos=[0.55 * hl, sign * 0.8 * hr, 0.35 * hr],
+            quat=_quat_about_z(sign * yaw),
+            size=[0.12 * hr, 0, 0],
+            rgba=[0.9, 0.8, 0.1, 1],
+        )
+
+
+def _add_tail(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, pitch: float) -> None:
+    n = m.tail_segments
+    seg_len = k.length(m.tail_length / n)
+    parent = torso.add_body(
+        name="tail_1", pos=[k.length(-m.torso_half_length), 0, 0], quat=_quat_about_y(-pitch)
+    )
+    for i in range(n):
+        if i > 0:
+            parent = parent.add_body(name=f"tail_{i + 1}", pos=[-seg_len, 0, 0])
+        parent.add_joint(
+            name=f"tail_{i + 1}_pitch",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 1, 0],
+            range=[-0.5, 0.5],
+            stiffness=k.torque(m.tail_stiffness_nm_per_rad),
+            damping=k.damping(m.tail_damping_nms_per_rad),
+            armature=k.inertia(5.0),
+        )
+        _capsule(
+            parent,
+            f"tail_{i + 1}",
+            (0, 0, 0),
+            (-seg_len, 0, 0),
+            k.length(_tail_segment_radius(m, i)),
+            k.mass(m.tail_mass / n),
+            friction=[m.tail_friction, 0.005, 0.0001],
+        )
+    parent.add_site(name="tail_tip", pos=[-seg_len, 0, 0], size=[k.length(0.1), 0, 0])
+
+
+def _add_leg(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, side: str, hip_x: float):
+    sign = 1.0 if side == "left" else -1.0
+    hip_pos = [k.length(hip_x), sign * k.length(m.hip_width), k.length(-m.hip_drop)]
+    segments = (
+        ("thigh", m.thigh_length, m.thigh_radius, m.thigh_mass),
+        ("shin", m.shin_length, m.shin_radius, m.shin_mass),
+    )
+    body, pos = torso, hip_pos
+    for (seg, length, radius, mass), joint in zip(segments, m.joints[:2], strict=True):
+        body = body.add_body(name=f"{side}_{seg}", pos=pos)
+        _add_leg_joint(body, side, joint, k)
+        # The capsule stops one radius short of the next joint so the shin's rounded
+        # end never reaches the ground below the ankle (the foot carries the contact).
+        _capsule(body, f"{side}_{seg}", (0, 0, 0), (0, 0, -k.length(length - radius)),
+                 k.length(radius), k.mass(mass))
+        pos = [0, 0, -k.length(length)]
+    foot = body.add_body(name=f"{side}_foot", pos=pos)
+    _add_leg_joint(foot, side, m.joints[2], k)
+    foot.add_geom(
+        name=f"{side}_foot",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[k.length(m.foot_ahead), 0, -k.length(m.foot_thickness / 2)],
+        size=[k.length(m.foot_length / 2), k.length(m.foot_width / 2),
+              k.length(m.foot_thickness / 2)],
+        mass=k.mass(m.foot_mass),
+        friction=[m.foot_friction, 0.005, 0.0001],
+        contype=1,
+        conaffinity=0,
+        rgba=[0.45, 0.35, 0.25, 1],
+    )
+
+
+def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled) -> None:
+    body.add_joint(
+        name=f"{side}_{joint.name}",
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=[0, 1, 0],
+        range=list(joint.range_rad),
+        armature=k.inertia(2.0),
+        damping=0.0,
+    )
+
+
+def _add_actuators_and_sensors(spec: mujoco.MjSpec, m: Morphology, k: _Scaled) -> None:
+    for side in SIDES:
+        for j in m.joints:
+            name = f"{side}_{j.name}"
+            act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act.set_to_position(kp=k.torque(j.kp_nm_per_rad), kv=k.damping(j.damping_nms_per_rad))
+            act.ctrlrange = list(j.range_rad)
+            act.ctrllimited = 1
+            act.forcerange = [-k.torque(j.torque_limit_nm), k.torque(j.torque_limit_nm)]
+            act.forcelimited = 1
+    site = mujoco.mjtObj.mjOBJ_SITE
+    for eye in EYE_SITES:
+        spec.add_sensor(name=f"{eye}_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=site, objname=eye)
+    for eye in EYE_SITES:
+        spec.add_sensor(name=f"{eye}_dir", type=mujoco.mjtSensor.mjSENS_FRAMEXAXIS,
+                        objtype=site, objname=eye)
+    spec.add_sensor(name="torso_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                    objtype=site, objname=TORSO_SITE)
+    spec.add_sensor(name="torso_quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
+                    objtype=site, objname=TORSO_SITE)
+    for kind, sensor in (("qpos", mujoco.mjtSensor.mjSENS_JOINTPOS),
+                         ("qvel", mujoco.mjtSensor.mjSENS_JOINTVEL)):
+        for name in joint_names(m):
+            spec.add_sensor(name=f"{name}_{kind}", type=sensor,
+                            objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=name)
+    for name in joint_names(m):
+        spec.add_sensor(name=f"{name}_force", type=mujoco.mjtSensor.mjSENS_ACTUATORFRC,
+                        objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=name)
+
+
+def _add_world(spec: mujoco.MjSpec, m: Morphology, k: _Scaled, destination: np.ndarray) -> None:
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                     rgb1=[0.32, 0.36, 0.30], rgb2=[0.25, 0.28, 0.24])
+    mat = spec.add_material(name="ground")
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    mat.texrepeat = [1.0 / k.length(2.0), 1.0 / k.length(2.0)]
+    mat.texuniform = True
+    wb = spec.worldbody
+    wb.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                size=[k.length(60.0), k.length(30.0), k.length(0.1)],
+                pos=[k.length(10.0), 0, 0], material="ground",
+                friction=[m.ground_friction, 0.005, 0.0001], contype=0, conaffinity=1)
+    wb.add_light(name="sun", pos=[0, 0, k.length(30.0)], dir=[0.3, 0.2, -1.0],
+                 diffuse=[0.8, 0.8, 0.8])
+    wb.add_site(name=DESTINATION_SITE, pos=list(destination), size=[k.length(0.3), 0, 0],
+                rgba=[0.9, 0.1, 0.1, 1])
+    wb.add_geom(name="destination_marker", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                pos=[destination[0], destination[1], k.length(0.01)],
+                size=[k.length(0.75), k.length(0.01), 0], rgba=[0.9, 0.1, 0.1, 0.6],
+                contype=0, conaffinity=0, group=1)
+
+
+def build_spec(morph: Morphology, scale: float = 1.0, name: str | None = None) -> BuiltModel:
+    """Build and compile one variant; `scale` shrinks it by dynamic similarity."""
+    if not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale must be a positive number, got {scale!r}")
+    k = _Scaled(scale)
+    torso_z_full, _ = _stand_heights(morph)
+    pitch = _tail_pitch(morph, torso_z_full)
+    hip_x = _upper_body_com_x(morph, pitch) + morph.hip_ahead_of_com
+
+    spec = mujoco.MjSpec()
+    spec.modelname = name or morph.name
+    spec.option.timestep = morph.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.compiler.degree = False
+    spec.visual.global_.offwidth = 640
+    spec.visual.global_.offheight = 480
+    destination = np.array([k.length(DESTINATION_AHEAD_M), 0.0, 0.0])
+    _add_world(spec, morph, k, destination)
+
+    torso = spec.worldbody.add_body(name=TORSO_BODY, pos=[0, 0, k.length(torso_z_full)])
+    torso.add_freejoint(name="root")
+    _capsule(torso, "torso", (k.length(-morph.torso_half_length), 0, 0),
+             (k.length(morph.torso_half_length), 0, 0), k.length(morph.torso_radius),
+             k.mass(morph.torso_mass), rgba=[0.35, 0.45, 0.3, 1])
+    torso.add_site(name=TORSO_SITE, pos=[0, 0, 0], size=[k.length(0.1), 0, 0])
+    torso.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                     pos=[k.length(-4.0), k.length(-16.0), k.length(3.0)],
+                     xyaxes=[1, -0.25, 0, 0, 0.2, 1])
+    _add_head_and_neck(torso, morph, k)
+    _add_tail(torso, morph, k, pitch)
+    for side in SIDES:
+        _add_leg(torso, morph, k, side, hip_x)
+    _add_actuators_and_sensors(spec, morph, k)
+
+    model = spec.compile()
+    stance = morph.stance_pose
+    qpos = model.qpos0.copy()
+    ctrl = np.zeros(model.nu)
+    for side in SIDES:
+        for j in morph.joints:
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{side}_{j.name}")
+            qpos[model.jnt_qposadr[jid]] = stance[j.name]
+            aid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{side}_{j.name}")
+            ctrl[aid] = stance[j.name]
+    spec.add_key(name=STAND_KEY, qpos=qpos.tolist(), ctrl=ctrl.tolist())
+    model = spec.compile()
+    lo, hi = morph.height_band_m
+    return BuiltModel(spec, model, morph, scale, joint_names(morph), destination,
+                      (lo * scale, hi * scale))

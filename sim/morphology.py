@@ -1,0 +1,127 @@
+"""Body plans of the two T. rex variants, as plain data.
+
+The paper does not publish part sizes or densities, so these are ours (see
+docs/model.md). Every length is in metres, mass in kilograms and torque in N·m at full
+size; the builder applies the `scale` argument by dynamic similarity (Froude), so one
+`Morphology` describes both the 12 m animal and the scaled servo rig.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+CONTROL_DT = 1.0 / 60.0
+"""The control tick of the paper (one simulation step of Table 1)."""
+
+
+@dataclass(frozen=True)
+class LegJoint:
+    """One actuated leg hinge: range and actuator at full size."""
+
+    name: str
+    range_rad: tuple[float, float]
+    torque_limit_nm: float
+    kp_nm_per_rad: float
+    damping_nms_per_rad: float
+
+
+@dataclass(frozen=True)
+class Morphology:
+    """Sizes, masses and the standing pose of one T. rex variant at full size."""
+
+    name: str
+    description: str
+    height_band_m: tuple[float, float]
+    fitness_weights: tuple[float, float, float]  # alpha, beta, gamma of eq. (5)
+    # Torso: a capsule along the body axis.
+    torso_half_length: float = 1.7
+    torso_radius: float = 0.75
+    torso_mass: float = 4200.0
+    # Neck and head are rigid on the torso (the paper actuates only the legs).
+    neck_length: float = 1.3
+    neck_radius: float = 0.35
+    neck_mass: float = 450.0
+    neck_pitch_deg: float = 20.0  # neck rises towards the head
+    head_length: float = 1.5
+    head_radius: float = 0.4
+    head_mass: float = 550.0
+    eye_yaw_deg: float = 15.0  # each eye looks this far outward of straight ahead
+    # Tail: a chain of segments on stiff passive hinges.
+    tail_length: float = 5.5
+    tail_segments: int = 2
+    tail_radius_root: float = 0.45
+    tail_radius_tip: float = 0.18
+    tail_mass: float = 1000.0
+    tail_pitch_deg: float | None = None  # None: slope so the tip touches the ground
+    tail_stiffness_nm_per_rad: float = 4.0e5
+    tail_damping_nms_per_rad: float = 4.0e4
+    tail_friction: float = 0.5
+    # Legs.
+    hip_width: float = 0.55  # half distance between the hips
+    hip_drop: float = 0.35  # hip joint below the torso axis
+    hip_ahead_of_com: float = 0.0  # hips placed this far ahead of the upper body's COM
+    thigh_length: float = 2.2
+    shin_length: float = 2.2
+    thigh_radius: float = 0.28
+    shin_radius: float = 0.2
+    thigh_mass: float = 450.0
+    shin_mass: float = 200.0
+    foot_length: float = 1.4
+    foot_width: float = 0.55
+    foot_thickness: float = 0.16
+    foot_ahead: float = 0.35  # foot-box centre ahead of the ankle
+    foot_mass: float = 100.0
+    foot_friction: float = 1.0
+    stance_flex_deg: float = 20.0  # hip −φ, knee +2φ, ankle −φ in the standing pose
+    joints: tuple[LegJoint, ...] = (
+        LegJoint("hip", (-1.2, 1.0), 1.5e5, 2.5e6, 1.5e5),
+        LegJoint("knee", (-0.2, 2.0), 1.5e5, 2.5e6, 1.5e5),
+        LegJoint("ankle", (-1.4, 1.0), 8.0e4, 8.0e5, 5.0e4),
+    )
+    physics_substeps: int = 4  # physics steps per 1/60 s control tick
+    ground_friction: float = 1.0
+
+    def with_changes(self, **changes: object) -> Morphology:
+        """A copy with some fields changed (the knob for tuning part sizes)."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    @property
+    def timestep(self) -> float:
+        return CONTROL_DT / self.physics_substeps
+
+    @property
+    def stance_pose(self) -> dict[str, float]:
+        phi = math.radians(self.stance_flex_deg)
+        return {"hip": -phi, "knee": 2.0 * phi, "ankle": -phi}
+
+    @property
+    def total_mass(self) -> float:
+        legs = 2 * (self.thigh_mass + self.shin_mass + self.foot_mass)
+        return self.torso_mass + self.neck_mass + self.head_mass + self.tail_mass + legs
+
+
+TAIL_SUPPORT = Morphology(
+    name="tail",
+    description="tail-support: stands on two legs with the tail on the ground (tripod)",
+    height_band_m=(4.5, 5.0),
+    fitness_weights=(1.0, 1.0, 2.0),
+    hip_ahead_of_com=0.5,
+)
+
+FULL_BIPED = Morphology(
+    name="biped",
+    description="full biped: stands on two legs, tail clear of the ground",
+    height_band_m=(2.2, 3.5),
+    fitness_weights=(10.0, 8.0, 9.0),
+    thigh_length=1.45,
+    shin_length=1.45,
+    stance_flex_deg=30.0,
+    tail_pitch_deg=-4.0,
+    hip_ahead_of_com=-0.25,
+    foot_length=1.6,
+    foot_width=0.7,
+    tail_stiffness_nm_per_rad=1.2e6,
+    tail_damping_nms_per_rad=1.0e5,
+)

@@ -1,0 +1,71 @@
+"""Turn MuJoCo sensordata into the controller's records, batched over any leading axes.
+
+The builder adds one sensor per quantity the controller needs, so a whole population's
+body and joint state comes out of one ``(P, nsensordata)`` array with slicing and a few
+vectorised operations, and a single ``MjData`` goes through the very same code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from controller.interfaces import BodyState, JointState
+
+
+def pitch_roll_from_quat(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pitch (nose-down positive, about +y) and roll (about +x) of (w, x, y, z) quats."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    return pitch, roll
+
+
+@dataclass(frozen=True)
+class SensorLayout:
+    """Where each named sensor sits in ``sensordata``."""
+
+    slices: dict[str, slice]
+    joint_names: tuple[str, ...]
+    destination: np.ndarray
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, joint_names: tuple[str, ...],
+           destination: np.ndarray) -> SensorLayout:
+        slices = {}
+        for i in range(model.nsensor):
+            adr, dim = int(model.sensor_adr[i]), int(model.sensor_dim[i])
+            slices[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i)] = slice(adr, adr + dim)
+        for kind in ("qpos", "qvel", "force"):  # the per-joint sensors are contiguous
+            first, last = slices[f"{joint_names[0]}_{kind}"], slices[f"{joint_names[-1]}_{kind}"]
+            slices[kind] = slice(first.start, last.stop)
+        return cls(slices, joint_names, np.asarray(destination, dtype=float))
+
+    def body_state(self, sd: np.ndarray) -> BodyState:
+        s = self.slices
+        torso = sd[..., s["torso_pos"]]
+        pitch, roll = pitch_roll_from_quat(sd[..., s["torso_quat"]])
+        return BodyState(
+            eye_left_pos=sd[..., s["eye_left_pos"]],
+            eye_right_pos=sd[..., s["eye_right_pos"]],
+            eye_left_dir=sd[..., s["eye_left_dir"]],
+            eye_right_dir=sd[..., s["eye_right_dir"]],
+            destination=np.broadcast_to(self.destination, torso.shape),
+            pitch=pitch,
+            roll=roll,
+            torso_height=torso[..., 2],
+        )
+
+    def joint_state(self, sd: np.ndarray, timestamp: float) -> JointState:
+        s = self.slices
+        return JointState(
+            positions=sd[..., s["qpos"]].copy(),
+            velocities=sd[..., s["qvel"]].copy(),
+            efforts=sd[..., s["force"]].copy(),
+            timestamp=timestamp,
+        )
+
+    def torso_position(self, sd: np.ndarray) -> np.ndarray:
+        return sd[..., self.slices["torso_pos"]]
