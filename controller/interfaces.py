@@ -53,10 +53,8 @@ class BodyState(NamedTuple):
     radians. With a population axis every field gains a leading ``P``.
     """
 
-    eye_left_pos: np.ndarray  # (..., 3)
-    eye_right_pos: np.ndarray  # (..., 3)
-    eye_left_dir: np.ndarray  # (..., 3) the eye's facing direction
-    eye_right_dir: np.ndarray  # (..., 3)
+    eye_pos: np.ndarray  # (..., 2, 3): row 0 the left eye, row 1 the right eye
+    eye_dir: np.ndarray  # (..., 2, 3): each eye's facing direction
     destination: np.ndarray  # (..., 3)
     pitch: np.ndarray  # (...,) torso pitch, nose-down positive
     roll: np.ndarray  # (...,) torso roll

@@ -4,7 +4,8 @@ Decisions (docs/controller.md): distances are 3-D, from the eye to the destinati
 point on the ground, so they never reach zero and 1/D in eq. (5) stays finite; angles
 are measured in the horizontal plane between the eye's facing direction and the
 direction to the destination, signed (positive: the destination lies to the left),
-because steering needs to know the side, and eq. (5) only takes their cosine.
+because steering needs to know the side, and eq. (5) only takes their cosine. Both eyes
+are computed together, as the last-but-one axis of size 2 (left, right).
 """
 
 from __future__ import annotations
@@ -17,53 +18,62 @@ from controller.interfaces import BodyState
 
 N_INPUTS = 6
 DISTANCE_NORM_M = 15.0  # the paper's start distance: inputs near 1 at the start
-ANGLE_NORM_RAD = np.pi
-JOINT_NORM_RAD = np.pi / 2
+INPUT_LIMIT = 1e4  # raw units; ±inf from a broken sensor saturates here
 
 
 class EyeGeometry(NamedTuple):
-    distance_left: np.ndarray  # D1, m
-    distance_right: np.ndarray  # D2, m
-    angle_left: np.ndarray  # θ1, rad, signed
-    angle_right: np.ndarray  # θ2, rad, signed
+    distance: np.ndarray  # (..., 2): D1, D2 in m
+    angle: np.ndarray  # (..., 2): θ1, θ2 in rad, signed, in (−π, π]
 
 
-def _signed_heading(eye_pos: np.ndarray, eye_dir: np.ndarray, dest: np.ndarray) -> np.ndarray:
-    to_goal = dest - eye_pos
-    goal_yaw = np.arctan2(to_goal[..., 1], to_goal[..., 0])
-    eye_yaw = np.arctan2(eye_dir[..., 1], eye_dir[..., 0])
-    return np.angle(np.exp(1j * (goal_yaw - eye_yaw)))  # wrapped to (-π, π]
+def _horizontal(v: np.ndarray) -> np.ndarray:
+    """The (x, y) part of 3-vectors as complex numbers x + iy, without copying."""
+    try:
+        return v[..., :2].view(np.complex128)[..., 0]
+    except ValueError:  # last axis not contiguous (a broadcast or transposed input)
+        return np.ascontiguousarray(v)[..., :2].view(np.complex128)[..., 0]
 
 
 def eye_geometry(state: BodyState) -> EyeGeometry:
-    d1 = np.linalg.norm(state.destination - state.eye_left_pos, axis=-1)
-    d2 = np.linalg.norm(state.destination - state.eye_right_pos, axis=-1)
-    a1 = _signed_heading(state.eye_left_pos, state.eye_left_dir, state.destination)
-    a2 = _signed_heading(state.eye_right_pos, state.eye_right_dir, state.destination)
-    return EyeGeometry(d1, d2, a1, a2)
+    to_goal = np.asarray(state.destination)[..., None, :] - state.eye_pos
+    distance = np.sqrt(np.vecdot(to_goal, to_goal))
+    # arg(goal · conj(eye)) is the signed horizontal angle from the eye to the goal.
+    angle = np.angle(_horizontal(to_goal) * np.conj(_horizontal(state.eye_dir)))
+    return EyeGeometry(distance, angle)
 
 
-def ann_inputs(
-    geometry: EyeGeometry,
-    left_leg_angle: np.ndarray,
-    right_leg_angle: np.ndarray,
-    distance_scale_m: float = DISTANCE_NORM_M,
-) -> np.ndarray:
-    """The ANN's 6 inputs, normalised to about [-1, 1]; shape (..., 6).
+class InputScale(NamedTuple):
+    """Divisors that bring the six inputs to about ±1."""
 
-    ``distance_scale_m`` is the start distance of the body at hand (15 m full size, less
-    on the scaled rig), so the network sees the same numbers at any scale.
+    distance_m: float = DISTANCE_NORM_M  # the start distance (15·scale on the rig)
+    angle_rad: float = np.pi
+    joint_rad: float = np.pi / 2
+
+    def vector(self) -> np.ndarray:
+        d, a, j = 1.0 / self.distance_m, 1.0 / self.angle_rad, 1.0 / self.joint_rad
+        return np.array([d, d, a, a, j, j])
+
+
+def raw_inputs(geometry: EyeGeometry, leg_angles: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The ANN's 6 inputs in SI units (m, rad), sanitised, into `out` (P, 6).
+
+    A NaN sensor reads as 0 and ±inf saturates at ±INPUT_LIMIT, so a broken sensor can
+    never poison the network. The check costs two operations when all is well (one sum
+    of |x| is NaN, inf or large exactly when some input is); the controller folds
+    `InputScale` into its first layer.
     """
-    x = np.stack(
-        (
-            geometry.distance_left / distance_scale_m,
-            geometry.distance_right / distance_scale_m,
-            geometry.angle_left / ANGLE_NORM_RAD,
-            geometry.angle_right / ANGLE_NORM_RAD,
-            left_leg_angle / JOINT_NORM_RAD,
-            right_leg_angle / JOINT_NORM_RAD,
-        ),
-        axis=-1,
-    )
-    # A broken sensor must not poison the network: NaN reads as 0, ±inf saturates.
-    return np.clip(np.nan_to_num(x, nan=0.0, posinf=1e3, neginf=-1e3), -1e3, 1e3)
+    p = leg_angles.shape[0]
+    out[:, 0:2] = geometry.distance.reshape(p, 2)
+    out[:, 2:4] = geometry.angle.reshape(p, 2)
+    out[:, 4:6] = leg_angles
+    if not np.abs(out).sum() <= INPUT_LIMIT * out.size:
+        np.copyto(out, 0.0, where=np.isnan(out))
+        np.clip(out, -INPUT_LIMIT, INPUT_LIMIT, out=out)
+    return out
+
+
+def ann_inputs(geometry: EyeGeometry, leg_angles: np.ndarray,
+               scale: InputScale | None = None) -> np.ndarray:
+    """The ANN's 6 inputs (D1, D2, θ1, θ2, left hip, right hip), normalised; (P, 6)."""
+    x = raw_inputs(geometry, leg_angles, np.empty((leg_angles.shape[0], N_INPUTS)))
+    return x * (scale or InputScale()).vector()

@@ -38,6 +38,9 @@ class SensorLayout:
         for i in range(model.nsensor):
             adr, dim = int(model.sensor_adr[i]), int(model.sensor_dim[i])
             slices[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i)] = slice(adr, adr + dim)
+        for kind in ("pos", "dir"):  # the builder puts left and right eye side by side
+            slices[f"eyes_{kind}"] = slice(slices[f"eye_left_{kind}"].start,
+                                           slices[f"eye_right_{kind}"].stop)
         for kind in ("qpos", "qvel", "force"):  # the per-joint sensors are contiguous
             first, last = slices[f"{joint_names[0]}_{kind}"], slices[f"{joint_names[-1]}_{kind}"]
             slices[kind] = slice(first.start, last.stop)
@@ -47,11 +50,10 @@ class SensorLayout:
         s = self.slices
         torso = sd[..., s["torso_pos"]]
         pitch, roll = pitch_roll_from_quat(sd[..., s["torso_quat"]])
+        lead = sd.shape[:-1]
         return BodyState(
-            eye_left_pos=sd[..., s["eye_left_pos"]],
-            eye_right_pos=sd[..., s["eye_right_pos"]],
-            eye_left_dir=sd[..., s["eye_left_dir"]],
-            eye_right_dir=sd[..., s["eye_right_dir"]],
+            eye_pos=sd[..., s["eyes_pos"]].reshape(*lead, 2, 3),
+            eye_dir=sd[..., s["eyes_dir"]].reshape(*lead, 2, 3),
             destination=np.broadcast_to(self.destination, torso.shape),
             pitch=pitch,
             roll=roll,

@@ -1,0 +1,206 @@
+"""The controller: ANN → 4 CPG parameters → Matsuoka–Taga CPG → joint targets.
+
+One `Controller` ticks P genomes at once (P = 1 for a single body). Per tick:
+
+1. the ANN's 6 inputs from the body state (controller/observation.py);
+2. the ANN's 4 outputs F ∈ (0, 1), each mapped linearly onto one CPG parameter's range
+   (`BrainConfig.outputs`, configurable; the defaults and the reasons are in
+   docs/controller.md);
+3. one CPG tick (controller/cpg.py), four neurons: an extensor/flexor pair per leg, the
+   legs coupled in anti-phase;
+4. joint targets, linear in the CPG outputs: hip = stance + offset + g_h·(y_ext − y_flex),
+   knee = stance + g_k·y_flex (the knee folds while the leg swings forward), and the ankle
+   cancels both so the foot stays parallel to the torso;
+5. for the first `ramp_s` seconds, a smooth blend from the pose the body had at reset, so
+   the CPG never jolts the body; then a clamp to the joint limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.ann import FoldedAnn
+from controller.cpg import CpgInputs, MatsuokaCpg, two_leg_network
+from controller.errors import ConfigError
+from controller.genome import decode
+from controller.interfaces import BodyState, JointLimits
+from controller.observation import DISTANCE_NORM_M, N_INPUTS, InputScale, eye_geometry, raw_inputs
+
+CONTROL_DT = 1.0 / 60.0
+
+# name -> (default value when the ANN does not set it, (low, high) when it does)
+PARAMETERS: dict[str, tuple[float, tuple[float, float]]] = {
+    "u_left": (0.8, (0.25, 1.5)),  # tonic input of the left pair: left stride amplitude
+    "u_right": (0.8, (0.25, 1.5)),  # tonic input of the right pair
+    "rate_scale": (1.0, (0.5, 2.0)),  # k: T_r and T_a both × k, cadence × k
+    "hip_offset": (0.0, (-0.3, 0.3)),  # rad added to both hips: lean of the legs
+    "fatigue": (2.5, (1.5, 3.5)),  # b; the range keeps a < 1 + b
+    "output_gain": (1.0, (0.5, 2.0)),  # × on the oscillating part of every target
+}
+DEFAULT_OUTPUTS: tuple[str, ...] = ("u_left", "u_right", "rate_scale", "hip_offset")
+_DERIVED = ("u_left", "u_right", "rate_scale", "fatigue", "hip_offset", "output_gain")
+
+
+@dataclass(frozen=True)
+class BrainConfig:
+    """Everything but the genome. Rates are the paper's T (1/s)."""
+
+    t_r: float = 5.0
+    t_a: float = 2.5
+    a: float = 2.0  # within-leg mutual inhibition
+    c: float = 1.0  # between-leg inhibition (anti-phase lock)
+    feedback_gain: float = 0.0  # s_i = ±gain · (hip angle − stance); 0 = open loop
+    outputs: tuple[str, ...] = DEFAULT_OUTPUTS
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)  # overrides
+    hip_gain: float = 0.6  # rad per unit of (y_ext − y_flex)
+    knee_gain: float = 0.8  # rad per unit of y_flex
+    temperature: float = 1.0  # T of eq. (4)
+    ramp_s: float = 1.0
+    dt: float = CONTROL_DT
+    distance_scale_m: float = DISTANCE_NORM_M  # the start distance; 15·scale on the rig
+
+    def __post_init__(self) -> None:
+        if len(self.outputs) != 4 or len(set(self.outputs)) != 4:
+            raise ConfigError(f"outputs must name 4 distinct parameters, got {self.outputs}")
+        for name in (*self.outputs, *self.ranges):
+            if name not in PARAMETERS:
+                raise ConfigError(f"unknown CPG parameter {name!r}; choose from "
+                                  f"{', '.join(PARAMETERS)}")
+        lo_b = self.range("fatigue")[0] if "fatigue" in self.outputs else self.value("fatigue")
+        if not 1.0 + self.t_a / self.t_r < self.a < 1.0 + lo_b:
+            raise ConfigError(
+                f"a = {self.a} must satisfy 1 + τ_r/τ_a = {1 + self.t_a / self.t_r:.3g} < a < "
+                f"1 + b = {1 + lo_b:.3g} for the oscillator to oscillate"
+            )
+
+    def range(self, name: str) -> tuple[float, float]:
+        return self.ranges.get(name, PARAMETERS[name][1])
+
+    def value(self, name: str) -> float:
+        return PARAMETERS[name][0]
+
+    def max_rate_scale(self) -> float:
+        return self.range("rate_scale")[1] if "rate_scale" in self.outputs else 1.0
+
+    def scaled_in_time(self, factor: float, distance_scale_m: float) -> BrainConfig:
+        """The same gait on a body whose time runs `factor` × faster (Froude scaling)."""
+        import dataclasses
+
+        return dataclasses.replace(self, t_r=self.t_r * factor, t_a=self.t_a * factor,
+                                   distance_scale_m=distance_scale_m)
+
+
+def joint_roles(joint_names: tuple[str, ...]) -> dict[str, int]:
+    """Index of each of left/right hip/knee/ankle in the body's joint order."""
+    roles = {f"{s}_{j}": i for i, name in enumerate(joint_names)
+             for s in ("left", "right") for j in ("hip", "knee", "ankle") if name == f"{s}_{j}"}
+    if len(roles) != 6 or len(joint_names) != 6:
+        raise ConfigError(f"the controller drives left/right hip, knee, ankle; the body has "
+                          f"{list(joint_names)}")
+    return roles
+
+
+# Columns of the per-tick parameter array: tonic input of each of the four neurons,
+# then the rest, so the CPG and target map read contiguous slices.
+_COLUMNS = ("u_left", "u_left", "u_right", "u_right", "rate_scale", "fatigue", "hip_offset",
+            "output_gain")
+_RATE, _FATIGUE, _OFFSET, _GAIN = 4, 5, 6, 7
+
+
+class Controller:
+    """P controllers ticking in lockstep; all arrays have the population axis first."""
+
+    def __init__(self, genomes: np.ndarray, config: BrainConfig, joint_names: tuple[str, ...],
+                 limits: JointLimits, stance: np.ndarray):
+        self.config = config
+        scale = InputScale(distance_m=config.distance_scale_m).vector()
+        self.ann = FoldedAnn(decode(genomes), config.temperature, input_scale=scale)
+        self.population = self.ann.population
+        self.cpg = MatsuokaCpg(two_leg_network(config.a, config.c), config.t_r, config.t_a,
+                               config.value("fatigue"), config.dt, self.population,
+                               config.max_rate_scale())
+        self.joint_names = tuple(joint_names)
+        roles = joint_roles(self.joint_names)
+        lh, rh = roles["left_hip"], roles["right_hip"]
+        self._hips = slice(lh, rh + 1, rh - lh) if rh > lh else [lh, rh]
+        self.lower = np.asarray(limits.lower, dtype=float)
+        self.upper = np.asarray(limits.upper, dtype=float)
+        self.stance = np.clip(np.asarray(stance, dtype=float), self.lower, self.upper)
+        derive, derive0 = self._parameter_map()
+        self._derive_t, self._derive0_col = derive.T.copy(), derive0[:, None].copy()
+        self._per_row_fatigue = "fatigue" in config.outputs
+        self._per_row_gain = "output_gain" in config.outputs
+        self._targets_of_t = self._target_map(roles).T.copy()
+        self._features = np.ones((6, self.population))  # y (4), hip offset, 1; neuron-major
+        self.reset(self.stance)
+
+    def _parameter_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """params = tanh-outputs @ S + s0: folds F = ½ + ½ tanh and each range."""
+        S = np.zeros((4, len(_COLUMNS)))
+        s0 = np.array([self.config.value(n) for n in _COLUMNS])
+        for k, name in enumerate(self.config.outputs):
+            lo, hi = self.config.range(name)
+            for j, col in enumerate(_COLUMNS):
+                if col == name:
+                    S[k, j], s0[j] = 0.5 * (hi - lo), 0.5 * (hi + lo)
+        return S, s0
+
+    def _target_map(self, roles: dict[str, int]) -> np.ndarray:
+        """targets = [y_extL, y_flexL, y_extR, y_flexR, hip_offset, 1] @ T (last row stance)."""
+        gain = 1.0 if self._per_row_gain else self.config.value("output_gain")
+        gh, gk = self.config.hip_gain * gain, self.config.knee_gain * gain
+        T = np.zeros((6, 6))
+        T[5] = self.stance
+        for side, (ext, flex) in (("left", (0, 1)), ("right", (2, 3))):
+            hip, knee, ankle = (roles[f"{side}_{j}"] for j in ("hip", "knee", "ankle"))
+            T[ext, hip], T[flex, hip] = gh, -gh
+            T[flex, knee] = gk
+            T[ext, ankle], T[flex, ankle] = -gh, gh - gk  # ankle = −Δhip − Δknee
+            T[4, hip], T[4, ankle] = 1.0, -1.0
+        return T
+
+    def reset(self, start_pose: np.ndarray) -> None:
+        """Start a new episode from the body's present pose (P, 6) or (6,)."""
+        pose = np.broadcast_to(np.asarray(start_pose, dtype=float), (self.population, 6))
+        pose = np.where(np.isfinite(pose), pose, self.stance)
+        self.start_pose = np.clip(pose, self.lower, self.upper)
+        self.cpg.reset(np.array([0.1, 0.0, 0.0, 0.1]))
+        self.time = 0.0
+        self.parameters = np.tile(self._derive0_col.T, (self.population, 1))
+
+    def parameter(self, name: str) -> np.ndarray:
+        """This tick's value of one CPG parameter for every individual, shape (P,)."""
+        return self.parameters[:, _COLUMNS.index(name)]
+
+    def tick(self, body: BodyState, joint_positions: np.ndarray) -> np.ndarray:
+        """One 1/60 s control tick: body state and joint angles in, joint targets out."""
+        q = np.asarray(joint_positions, dtype=float).reshape(self.population, -1)
+        x = raw_inputs(eye_geometry(body), q[:, self._hips], out=self.ann.inputs[:, :N_INPUTS])
+        # Parameters neuron-major (8, P): the CPG then reads contiguous rows (see cpg.py).
+        pt = self._derive_t @ self.ann.forward_tanh().T
+        pt += self._derive0_col
+        p = pt.T
+        self.parameters = p
+        fb = 0.0
+        if self.config.feedback_gain:
+            # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.
+            hips = x[:, 4:6] - self.stance[self._hips]
+            fb = self.config.feedback_gain * np.repeat(hips, 2, axis=1) * [1, -1, 1, -1]
+        self.cpg.step(CpgInputs(
+            tonic=p[:, :4], feedback=fb, rate_scale=p[:, _RATE:_RATE + 1],
+            fatigue=p[:, _FATIGUE:_FATIGUE + 1] if self._per_row_fatigue else None))
+        f = self._features
+        np.maximum(self.cpg.state.T[:4], 0.0, out=f[:4])  # y = max(0, x)
+        if self._per_row_gain:
+            f[:4] *= pt[_GAIN]
+        f[4] = pt[_OFFSET]
+        targets = (self._targets_of_t @ f).T
+        self.time += self.config.dt
+        if self.time < self.config.ramp_s:
+            w = self.time / self.config.ramp_s
+            w = w * w * (3.0 - 2.0 * w)  # smoothstep: zero slope at both ends
+            targets = self.start_pose + w * (targets - self.start_pose)
+        np.maximum(targets, self.lower, out=targets)
+        return np.minimum(targets, self.upper, out=targets)

@@ -1,0 +1,206 @@
+"""ANN, genome, controller and eq. (5): hand-checked values, batching, properties."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from controller import ann, genome
+from controller.brain import BrainConfig, Controller
+from controller.errors import ConfigError, GenomeError
+from controller.fitness import FitnessAccumulator, FitnessSpec, step_terms
+from controller.observation import InputScale, ann_inputs, eye_geometry
+from tests.fakes import JOINTS, LIMITS, STANCE, body_state, random_body
+
+TAIL = FitnessSpec((1.0, 1.0, 2.0), (4.5, 5.0))
+
+
+def test_sigmoid_is_eq4():
+    for x, T in ((0.0, 1.0), (2.0, 1.0), (-3.0, 0.5), (40.0, 2.0)):
+        assert ann.sigmoid(x, T) == pytest.approx(1 / (1 + math.exp(-x / T)))
+
+
+def test_folded_forward_equals_literal_forward():
+    rng = np.random.default_rng(0)
+    g = rng.uniform(-4, 4, (5, genome.N_GENES))
+    x = rng.normal(size=(5, 6))
+    for T in (0.5, 1.0, 3.0):
+        folded = ann.FoldedAnn(genome.decode(g), T)
+        folded.inputs[:, :6] = x
+        np.testing.assert_allclose(0.5 + 0.5 * folded.forward_tanh(),
+                                   ann.forward(genome.decode(g), x, T), atol=1e-12)
+
+
+def test_genome_layout_round_trip():
+    rng = np.random.default_rng(2)
+    g = rng.uniform(-4, 4, (3, genome.N_GENES))
+    w = genome.decode(g)
+    assert w.w1.shape == (3, 7, 7) and w.w2.shape == (3, 8, 4)
+    assert w.w1[1, 0, 0] == g[1, 0] and w.w1[1, 0, 1] == g[1, 1]  # row-major, input first
+    assert w.w1[1, 6, 0] == g[1, 42]  # first hidden bias
+    assert w.w2[1, 7, 3] == g[1, 80]  # last output bias
+    np.testing.assert_array_equal(genome.encode(w), g)
+    assert genome.N_GENES == 6 * 7 + 7 + 7 * 4 + 4
+
+
+def test_genome_file_round_trip_and_refusals(tmp_path):
+    g = np.linspace(-1, 1, genome.N_GENES)
+    meta = genome.GenomeMeta(model="tail", joint_names=list(JOINTS), fitness=12.5, seed=3)
+    path = tmp_path / "g.npz"
+    genome.save(path, g, meta)
+    loaded, m = genome.load(path, model="tail", joint_names=JOINTS)
+    np.testing.assert_array_equal(loaded, g)
+    assert m.seed == 3 and m.fitness == 12.5
+    with pytest.raises(GenomeError, match="evolved for model 'tail', not 'biped'"):
+        genome.load(path, model="biped")
+    with pytest.raises(GenomeError, match="drives joints"):
+        genome.load(path, joint_names=("a", "b"))
+    short = tmp_path / "short.npz"
+    np.savez(short, genome=g[:50], meta=np.array('{"model": "tail", "joint_names": []}'))
+    with pytest.raises(GenomeError, match="expected 81 genes"):
+        genome.load(short)
+    bad = g.copy()
+    bad[7] = np.nan
+    nan_file = tmp_path / "nan.npz"
+    np.savez(nan_file, genome=bad, meta=np.array('{"model": "tail", "joint_names": []}'))
+    with pytest.raises(GenomeError, match="gene 7 is not finite"):
+        genome.load(nan_file)
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(GenomeError, match="not a trex-gait genome"):
+        genome.load(junk)
+    obj = tmp_path / "pickled.npz"
+    np.savez(obj, genome=np.array([object()], dtype=object), meta=np.array("{}"))
+    with pytest.raises(GenomeError):
+        genome.load(obj)  # object arrays need pickle: refused
+
+
+def test_eye_geometry_hand_computed():
+    # Eye 3 m up at the origin looking along +x; goal 4 m ahead: D = 5, θ = 0.
+    s = body_state([[0, 1, 3], [0, -1, 3]], [[1, 0, 0], [1, 0, 0]], destination=(4, 1, 0))
+    g = eye_geometry(s)
+    assert g.distance[0] == pytest.approx(5.0)
+    assert g.angle[0] == pytest.approx(0.0)
+    assert g.angle[1] == pytest.approx(math.atan2(2, 4))  # goal to the left of the right eye
+    assert g.distance[1] == pytest.approx(math.sqrt(16 + 4 + 9))
+
+
+def test_eq5_terms_hand_computed():
+    s = body_state([[0, 0, 3], [0, 0, 3]], [[1, 0, 0], [0, 1, 0]], destination=(4, 0, 0),
+                   pitch=0.3, roll=-0.2, height=4.7)
+    t = step_terms(TAIL, eye_geometry(s), s)
+    # θ1 = 0, θ2 = −90°: α (1/5 + 0/5) = 0.2; β cos 0.3; γ cos −0.2; no penalty.
+    np.testing.assert_allclose(t, [0.2, math.cos(0.3), 2 * math.cos(0.2), 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("height, penalty", [(4.49, -100.0), (4.5, 0.0), (5.0, 0.0),
+                                             (5.01, -100.0), (float("nan"), -100.0)])
+def test_penalty_exactly_100_outside_band(height, penalty):
+    s = body_state([[0, 0, 3], [0, 0, 3]], [[1, 0, 0], [1, 0, 0]], height=height)
+    assert step_terms(TAIL, eye_geometry(s), s)[3] == penalty
+
+
+def test_accumulator_sums_terms_per_step():
+    acc = FitnessAccumulator(TAIL, 2)
+    s = body_state(np.zeros((2, 2, 3)) + [0, 0, 3], [[1, 0, 0], [1, 0, 0]],
+                   destination=(4, 0, 0), height=np.array([4.7, 1.0]))
+    for _ in range(10):
+        acc.add(eye_geometry(s), s)
+    # Per step: heading 2 × 1/5, pitch 1, roll 2, and −100 for the second individual.
+    np.testing.assert_allclose(acc.total, [10 * 3.4, 10 * (3.4 - 100)])
+    assert acc.terms()["penalty"][1] == -1000 and list(acc.in_band_steps) == [10, 0]
+
+
+def _controller(g, config=None):
+    return Controller(g, config or BrainConfig(), JOINTS, LIMITS, STANCE)
+
+
+def test_batched_and_single_agree():
+    rng = np.random.default_rng(5)
+    P = 6
+    g = rng.uniform(-4, 4, (P, genome.N_GENES))
+    config = BrainConfig(outputs=("u_left", "rate_scale", "fatigue", "output_gain"),
+                         feedback_gain=0.3)
+    batch = _controller(g, config)
+    singles = [_controller(g[i], config) for i in range(P)]
+    for _ in range(200):
+        body = random_body(rng, P)
+        q = STANCE + rng.normal(0, 0.2, (P, 6))
+        out = batch.tick(body, q)
+        for i, c in enumerate(singles):
+            one = body_state(body.eye_pos[i], body.eye_dir[i], body.destination[i],
+                             body.pitch[i], body.roll[i], body.torso_height[i])
+            np.testing.assert_allclose(c.tick(one, q[i]), out[i:i + 1], rtol=0, atol=1e-12)
+
+
+def test_ramp_starts_from_present_pose_without_jolt():
+    rng = np.random.default_rng(8)
+    c = _controller(rng.uniform(-4, 4, genome.N_GENES))
+    start = STANCE + 0.3
+    c.reset(start)
+    body = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    first = c.tick(body, start)
+    assert np.max(np.abs(first - start)) < 0.005  # smoothstep: ~0 motion on tick one
+    prev, steps = first, []
+    for _ in range(300):
+        nxt = c.tick(body, start)
+        steps.append(np.max(np.abs(nxt - prev)))
+        prev = nxt
+    # During the 1 s ramp no tick moves much more than the settled gait's own fastest
+    # tick (the blend adds its own slope to the gait's); a jolt would be ~0.3 rad at once.
+    assert max(steps[:59]) <= 1.25 * max(steps[120:])
+
+
+def test_default_controller_oscillates_legs_in_antiphase():
+    c = _controller(np.zeros(genome.N_GENES))
+    body = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    hips = np.array([c.tick(body, STANCE)[0, [0, 3]] for _ in range(900)])[300:]
+    assert np.ptp(hips[:, 0]) > 0.2
+    assert np.corrcoef(hips[:, 0], hips[:, 1])[0, 1] < -0.8
+
+
+def test_config_refuses_bad_parameter_choices():
+    with pytest.raises(ConfigError, match="choose from"):
+        BrainConfig(outputs=("u_left", "u_right", "rate_scale", "banana"))
+    with pytest.raises(ConfigError, match="4 distinct"):
+        BrainConfig(outputs=("u_left", "u_left", "rate_scale", "hip_offset"))
+    with pytest.raises(ConfigError, match="oscillate"):
+        BrainConfig(a=1.2)
+
+
+def test_ann_inputs_are_normalised():
+    s = body_state([[0, 0.3, 0], [0, -0.3, 0]], [[1, 0, 0], [1, 0, 0]])
+    x = ann_inputs(eye_geometry(s)._replace(), np.array([[np.pi / 2, -np.pi / 4]]))
+    assert x.shape == (1, 6)
+    assert x[0, 0] == pytest.approx(math.hypot(15, 0.3) / 15)
+    assert x[0, 4] == pytest.approx(1.0) and x[0, 5] == pytest.approx(-0.5)
+    assert InputScale(distance_m=0.75).vector()[0] == pytest.approx(1 / 0.75)
+
+
+finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    g=arrays(np.float64, genome.N_GENES, elements=st.floats(-4, 4)),
+    eyes=arrays(np.float64, (2, 3), elements=finite_or_not),
+    dirs=arrays(np.float64, (2, 3), elements=finite_or_not),
+    q=arrays(np.float64, 6, elements=finite_or_not),
+    scalars=arrays(np.float64, 3, elements=finite_or_not),
+    ticks=st.integers(1, 90),
+)
+def test_targets_always_finite_and_inside_limits(g, eyes, dirs, q, scalars, ticks):
+    c = _controller(g, BrainConfig(outputs=("u_left", "u_right", "rate_scale", "fatigue"),
+                                   feedback_gain=0.5))
+    c.reset(q)
+    body = body_state(eyes, dirs, pitch=scalars[0], roll=scalars[1], height=scalars[2])
+    with np.errstate(all="ignore"):  # NaN/inf inputs may warn; the outputs must not care
+        for _ in range(ticks):
+            t = c.tick(body, q)
+    assert np.all(np.isfinite(t))
+    assert np.all(t >= LIMITS.lower) and np.all(t <= LIMITS.upper)
