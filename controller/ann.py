@@ -60,13 +60,12 @@ class FoldedAnn:
         # Input and hidden buffers carry a constant 1 in the last column for the biases.
         self.inputs = np.ones((self.population, N_INPUT + 1))
         self._hidden = np.ones((self.population, N_HIDDEN + 1))
-        self._single = self.population == 1
+        # One network is still run as a stack of one: numpy's stacked matmul computes
+        # each network the same way whatever the stack size (a bare 2-D product does not
+        # promise that), which keeps single and batched ticks bit-identical.
 
-    def forward_tanh(self) -> np.ndarray:
+    def forward_tanh(self, out: np.ndarray | None = None) -> np.ndarray:
         """Forward pass on `self.inputs[:, :6]` (the caller fills it); shape (P, 4)."""
-        if self._single:  # one network: plain 2-D matmuls, no batching overhead
-            np.tanh(self.inputs @ self.w1[0], out=self._hidden[:, :N_HIDDEN])
-            return np.tanh(self._hidden @ self.w2[0])
         np.tanh(np.matmul(self.inputs[:, None, :], self.w1)[:, 0, :],
                 out=self._hidden[:, :N_HIDDEN])
-        return np.tanh(np.matmul(self._hidden[:, None, :], self.w2)[:, 0, :])
+        return np.tanh(np.matmul(self._hidden[:, None, :], self.w2)[:, 0, :], out=out)

@@ -33,6 +33,9 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
         raise TrexError(f"cannot write {target}: {e.strerror}; choose a writable path") from None
     os.close(fd)
     tmp_path = Path(tmp)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; a result file is not secret
     try:
         yield tmp_path
         os.replace(tmp_path, target)

@@ -26,7 +26,14 @@ from controller.cpg import CpgInputs, MatsuokaCpg, two_leg_network
 from controller.errors import ConfigError
 from controller.genome import decode
 from controller.interfaces import BodyState, JointLimits
-from controller.observation import DISTANCE_NORM_M, N_INPUTS, InputScale, eye_geometry, raw_inputs
+from controller.observation import (
+    DISTANCE_NORM_M,
+    N_INPUTS,
+    EyeGeometry,
+    InputScale,
+    eye_geometry,
+    raw_inputs,
+)
 
 CONTROL_DT = 1.0 / 60.0
 
@@ -107,6 +114,7 @@ def joint_roles(joint_names: tuple[str, ...]) -> dict[str, int]:
 _COLUMNS = ("u_left", "u_left", "u_right", "u_right", "rate_scale", "fatigue", "hip_offset",
             "output_gain")
 _RATE, _FATIGUE, _OFFSET, _GAIN = 4, 5, 6, 7
+PAD_COLUMNS = 16
 
 
 class Controller:
@@ -118,9 +126,15 @@ class Controller:
         scale = InputScale(distance_m=config.distance_scale_m).vector()
         self.ann = FoldedAnn(decode(genomes), config.temperature, input_scale=scale)
         self.population = self.ann.population
+        # Neuron-major work arrays get PAD_COLUMNS-aligned widths: BLAS then treats
+        # every individual's column alike, so a genome ticks bit-identically alone or
+        # anywhere in a population (replay reproduces evolution exactly).
+        self.width = -(-self.population // PAD_COLUMNS) * PAD_COLUMNS
         self.cpg = MatsuokaCpg(two_leg_network(config.a, config.c), config.t_r, config.t_a,
-                               config.value("fatigue"), config.dt, self.population,
+                               config.value("fatigue"), config.dt, self.width,
                                config.max_rate_scale())
+        self._ann_out = np.zeros((5, self.width))  # tanh outputs and a constant 1
+        self._ann_out[4] = 1.0
         self.joint_names = tuple(joint_names)
         roles = joint_roles(self.joint_names)
         lh, rh = roles["left_hip"], roles["right_hip"]
@@ -129,11 +143,18 @@ class Controller:
         self.upper = np.asarray(limits.upper, dtype=float)
         self.stance = np.clip(np.asarray(stance, dtype=float), self.lower, self.upper)
         derive, derive0 = self._parameter_map()
-        self._derive_t, self._derive0_col = derive.T.copy(), derive0[:, None].copy()
+        self._derive0_col = derive0[:, None].copy()
+        # [tanh outputs; 1] -> [parameters (8); 1]: ranges, defaults and the constant row.
+        self._derive_t = np.zeros((len(_COLUMNS) + 1, 5))
+        self._derive_t[: len(_COLUMNS), :4] = derive.T
+        self._derive_t[: len(_COLUMNS), 4] = derive0
+        self._derive_t[-1, 4] = 1.0
         self._per_row_fatigue = "fatigue" in config.outputs
         self._per_row_gain = "output_gain" in config.outputs
         self._targets_of_t = self._target_map(roles).T.copy()
-        self._features = np.ones((6, self.population))  # y (4), hip offset, 1; neuron-major
+        # Neuron-major features: y (4 rows), then the parameters (8) and a constant 1.
+        self._features = np.zeros((4 + len(_COLUMNS) + 1, self.width))
+        self._feedback = np.zeros((self.width, 4))
         self.reset(self.stance)
 
     def _parameter_map(self) -> tuple[np.ndarray, np.ndarray]:
@@ -148,17 +169,18 @@ class Controller:
         return S, s0
 
     def _target_map(self, roles: dict[str, int]) -> np.ndarray:
-        """targets = [y_extL, y_flexL, y_extR, y_flexR, hip_offset, 1] @ T (last row stance)."""
+        """targets = features.T @ T, features = [y (4), parameters (8), 1] (see tick)."""
         gain = 1.0 if self._per_row_gain else self.config.value("output_gain")
         gh, gk = self.config.hip_gain * gain, self.config.knee_gain * gain
-        T = np.zeros((6, 6))
-        T[5] = self.stance
+        T = np.zeros((4 + len(_COLUMNS) + 1, 6))
+        T[-1] = self.stance
+        offset = 4 + _OFFSET
         for side, (ext, flex) in (("left", (0, 1)), ("right", (2, 3))):
             hip, knee, ankle = (roles[f"{side}_{j}"] for j in ("hip", "knee", "ankle"))
             T[ext, hip], T[flex, hip] = gh, -gh
             T[flex, knee] = gk
             T[ext, ankle], T[flex, ankle] = -gh, gh - gk  # ankle = −Δhip − Δknee
-            T[4, hip], T[4, ankle] = 1.0, -1.0
+            T[offset, hip], T[offset, ankle] = 1.0, -1.0
         return T
 
     def reset(self, start_pose: np.ndarray) -> None:
@@ -169,34 +191,44 @@ class Controller:
         self.cpg.reset(np.array([0.1, 0.0, 0.0, 0.1]))
         self.time = 0.0
         self.parameters = np.tile(self._derive0_col.T, (self.population, 1))
+        self._features[:] = 0.0
+        self._feedback[:] = 0.0
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
         return self.parameters[:, _COLUMNS.index(name)]
 
-    def tick(self, body: BodyState, joint_positions: np.ndarray) -> np.ndarray:
-        """One 1/60 s control tick: body state and joint angles in, joint targets out."""
-        q = np.asarray(joint_positions, dtype=float).reshape(self.population, -1)
-        x = raw_inputs(eye_geometry(body), q[:, self._hips], out=self.ann.inputs[:, :N_INPUTS])
-        # Parameters neuron-major (8, P): the CPG then reads contiguous rows (see cpg.py).
-        pt = self._derive_t @ self.ann.forward_tanh().T
-        pt += self._derive0_col
+    def tick(self, body: BodyState, joint_positions: np.ndarray,
+             geometry: EyeGeometry | None = None) -> np.ndarray:
+        """One 1/60 s control tick: body state and joint angles in, joint targets out.
+
+        `geometry` is `eye_geometry(body)` when the caller has it already (the population
+        evaluator needs it for eq. (5) too), so it is computed once per tick.
+        """
+        q = joint_positions if np.ndim(joint_positions) == 2 else np.reshape(
+            joint_positions, (self.population, -1))
+        if geometry is None:
+            geometry = eye_geometry(body)
+        x = raw_inputs(geometry, q[:, self._hips], out=self.ann.inputs[:, :N_INPUTS])
+        # Everything below is neuron-major, (rows, width): contiguous rows (see cpg.py).
+        P, f = self.population, self._features
+        self.ann.forward_tanh(out=self._ann_out[:4, :P].T)
+        pt = np.matmul(self._derive_t, self._ann_out, out=f[4:])  # parameters and the 1
         p = pt.T
-        self.parameters = p
+        self.parameters = p[:P, : len(_COLUMNS)]
         fb = 0.0
         if self.config.feedback_gain:
             # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.
             hips = x[:, 4:6] - self.stance[self._hips]
-            fb = self.config.feedback_gain * np.repeat(hips, 2, axis=1) * [1, -1, 1, -1]
+            fb = self._feedback
+            fb[:P] = self.config.feedback_gain * np.repeat(hips, 2, axis=1) * [1, -1, 1, -1]
         self.cpg.step(CpgInputs(
             tonic=p[:, :4], feedback=fb, rate_scale=p[:, _RATE:_RATE + 1],
             fatigue=p[:, _FATIGUE:_FATIGUE + 1] if self._per_row_fatigue else None))
-        f = self._features
-        np.maximum(self.cpg.state.T[:4], 0.0, out=f[:4])  # y = max(0, x)
+        y = np.maximum(self.cpg.x_block, 0.0, out=f[:4])
         if self._per_row_gain:
-            f[:4] *= pt[_GAIN]
-        f[4] = pt[_OFFSET]
-        targets = (self._targets_of_t @ f).T
+            y *= pt[_GAIN]
+        targets = (self._targets_of_t @ f)[:, :P].T
         self.time += self.config.dt
         if self.time < self.config.ramp_s:
             w = self.time / self.config.ramp_s

@@ -98,6 +98,11 @@ class MatsuokaCpg:
         """[x_1..x_N, z_1..z_N] of every row, shape (P, 2N) (a view)."""
         return self._buf[: 2 * self.n].T
 
+    @property
+    def x_block(self) -> np.ndarray:
+        """x of every neuron, neuron-major (N, P) (a view, for callers that stay so)."""
+        return self._buf[: self.n]
+
     def reset(self, kick: np.ndarray | None = None) -> None:
         """Rest state plus a small asymmetric kick on x that picks the starting phase."""
         self._buf[:] = 0.0

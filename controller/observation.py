@@ -38,7 +38,8 @@ def eye_geometry(state: BodyState) -> EyeGeometry:
     to_goal = np.asarray(state.destination)[..., None, :] - state.eye_pos
     distance = np.sqrt(np.vecdot(to_goal, to_goal))
     # arg(goal · conj(eye)) is the signed horizontal angle from the eye to the goal.
-    angle = np.angle(_horizontal(to_goal) * np.conj(_horizontal(state.eye_dir)))
+    z = _horizontal(to_goal) * np.conj(_horizontal(state.eye_dir))
+    angle = np.arctan2(z.imag, z.real)
     return EyeGeometry(distance, angle)
 
 
@@ -66,7 +67,7 @@ def raw_inputs(geometry: EyeGeometry, leg_angles: np.ndarray, out: np.ndarray) -
     out[:, 0:2] = geometry.distance.reshape(p, 2)
     out[:, 2:4] = geometry.angle.reshape(p, 2)
     out[:, 4:6] = leg_angles
-    if not np.abs(out).sum() <= INPUT_LIMIT * out.size:
+    if not np.add.reduce(np.abs(out), axis=None) <= INPUT_LIMIT * out.size:
         np.copyto(out, 0.0, where=np.isnan(out))
         np.clip(out, -INPUT_LIMIT, INPUT_LIMIT, out=out)
     return out

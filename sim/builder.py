@@ -283,6 +283,8 @@ def build_spec(morph: Morphology, scale: float = 1.0, name: str | None = None) -
     spec.compiler.degree = False
     spec.visual.global_.offwidth = 640
     spec.visual.global_.offheight = 480
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
     destination = np.array([k.length(DESTINATION_AHEAD_M), 0.0, 0.0])
     _add_world(spec, morph, k, destination)
 
@@ -293,8 +295,8 @@ def build_spec(morph: Morphology, scale: float = 1.0, name: str | None = None) -
              k.mass(morph.torso_mass), rgba=[0.35, 0.45, 0.3, 1])
     torso.add_site(name=TORSO_SITE, pos=[0, 0, 0], size=[k.length(0.1), 0, 0])
     torso.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
-                     pos=[k.length(-4.0), k.length(-16.0), k.length(3.0)],
-                     xyaxes=[1, -0.25, 0, 0, 0.2, 1])
+                     pos=[k.length(2.0), k.length(-20.0), k.length(2.0)],
+                     xyaxes=[1, 0, 0, 0, 0.15, 1])
     _add_head_and_neck(torso, morph, k)
     _add_tail(torso, morph, k, pitch)
     for side in SIDES:

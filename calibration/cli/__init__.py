@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from controller.errors import TrexError
 
-COMMANDS = ("model", "view", "cpg")
+COMMANDS = ("model", "view", "cpg", "evolve", "replay")
 EXIT_USAGE = 2
 
 

@@ -1,0 +1,241 @@
+"""Run a whole population through its episode: batched controller, threaded MuJoCo.
+
+The population is split into one contiguous *lane* per worker. Each lane is a Python
+thread that runs its individuals through the whole episode on its own: per 1/60 s tick,
+the lane's sensordata (one array) → body and joint state → one batched controller tick
+and one batched eq. (5) step → one `mujoco.rollout` call stepping all the lane's bodies
+by the tick's physics substeps, in C with the GIL released. Lanes never wait for each
+other, so while one lane runs its few hundred microseconds of numpy, the others are
+stepping physics; no Python runs per individual.
+
+Each rollout starts from the state array, with the solver warm-started from that
+individual's own last acceleration (a finite difference of its last two substeps'
+velocities), and the controller's arithmetic does not depend on the batch (see
+controller/brain.py, PAD_COLUMNS): fitness is bit-identical whatever the worker count
+or an individual's place in the population (tests/test_evaluator.py).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from controller.brain import BrainConfig, Controller
+from controller.fitness import FitnessAccumulator, FitnessSpec
+from controller.interfaces import BodyState, JointLimits
+from controller.observation import EyeGeometry, eye_geometry
+from sim.builder import STAND_KEY, BuiltModel
+from sim.morphology import CONTROL_DT
+from sim.readout import SensorLayout
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+FALL_FRACTION = 0.6  # fallen: torso centre below this fraction of the band's lower edge
+
+
+class EpisodeResult(NamedTuple):
+    """Per-individual outcome of one episode; every array has shape (P,)."""
+
+    fitness: np.ndarray
+    terms: dict[str, np.ndarray]  # heading, pitch, roll, penalty (sums over the episode)
+    in_band_fraction: np.ndarray
+    forward_distance_m: np.ndarray  # torso-centre travel along the start facing (+x)
+    min_eye_distance_m: np.ndarray  # closest horizontal eye-to-destination distance
+    final_eye_distance_m: np.ndarray
+    fell: np.ndarray  # bool
+    fell_time_s: np.ndarray  # first time the torso fell, NaN if it never did
+    physics_steps: int
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What one episode is: length, early stop, and which states to record."""
+
+    steps: int = 3000
+    early_stop: bool = False  # off by default; see docs/evolution.md for its effect on E
+    record: bool = False  # keep every tick's physics state and sensordata (replay, video)
+
+
+class Recording(NamedTuple):
+    states: np.ndarray  # (ticks + 1, P, nstate), FULLPHYSICS
+    sensordata: np.ndarray  # (ticks + 1, P, nsensordata)
+    targets: np.ndarray  # (ticks, P, nu)
+
+
+def _horizontal_eye_distance(geometry: EyeGeometry, body: BodyState) -> np.ndarray:
+    """Closest eye's distance to the destination in the ground plane, (P,)."""
+    dz = body.eye_pos[..., 2] - body.destination[..., None, 2]
+    return np.sqrt(np.maximum(geometry.distance**2 - dz**2, 0.0)).min(axis=-1)
+
+
+class PopulationEvaluator:
+    def __init__(self, built: BuiltModel, brain: BrainConfig, episode: EpisodeSpec,
+                 workers: int = 1):
+        self.built, self.brain, self.episode = built, brain, episode
+        self.model = m = built.model
+        self.workers = max(1, int(workers))
+        self.layout = SensorLayout.of(m, built.joint_names, built.destination)
+        self.substeps = round(CONTROL_DT / m.opt.timestep)
+        if [m.actuator(n).id for n in built.joint_names] != list(range(m.nu)):
+            raise RuntimeError("actuators must be in joint order")  # the builder's invariant
+        jids = [m.joint(n).id for n in built.joint_names]
+        self.limits = JointLimits(m.jnt_range[jids, 0].copy(), m.jnt_range[jids, 1].copy())
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, m.key(STAND_KEY).id)
+        mujoco.mj_forward(m, d)
+        self.stance = d.ctrl.copy()
+        self._state0 = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
+        mujoco.mj_getState(m, d, self._state0, STATE_SPEC)
+        self._sensor0 = d.sensordata.copy()
+        self._qvel = slice(1 + m.nq, 1 + m.nq + m.nv)  # qvel inside a FULLPHYSICS state
+        self.fitness_spec = FitnessSpec(built.morphology.fitness_weights, built.height_band_m)
+        self.fall_height = FALL_FRACTION * built.height_band_m[0]
+        self._lanes = [_Lane(self, i) for i in range(self.workers)]
+        self._pool = ThreadPoolExecutor(self.workers) if self.workers > 1 else None
+        self.last_recording: Recording | None = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+        for lane in self._lanes:
+            lane.close()
+
+    def __enter__(self) -> PopulationEvaluator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def controller(self, genomes: np.ndarray) -> Controller:
+        return Controller(genomes, self.brain, self.built.joint_names, self.limits, self.stance)
+
+    def evaluate(self, genomes: np.ndarray) -> EpisodeResult:
+        genomes = np.atleast_2d(np.asarray(genomes, dtype=float))
+        parts = [p for p in np.array_split(genomes, min(self.workers, len(genomes))) if len(p)]
+        if self._pool is None or len(parts) == 1:
+            results = [self._lanes[0].run(parts[0])]
+        else:
+            futures = [self._pool.submit(lane.run, part)
+                       for lane, part in zip(self._lanes, parts, strict=False)]
+            results = [f.result() for f in futures]
+        if self.episode.record:
+            self.last_recording = Recording(*(np.concatenate(r, axis=1) for r in
+                                              zip(*(res[1] for res in results), strict=True)))
+        return _merge([res[0] for res in results])
+
+
+def _merge(parts: list[EpisodeResult]) -> EpisodeResult:
+    if len(parts) == 1:
+        return parts[0]
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    return EpisodeResult(
+        fitness=cat("fitness"),
+        terms={k: np.concatenate([p.terms[k] for p in parts]) for k in parts[0].terms},
+        in_band_fraction=cat("in_band_fraction"),
+        forward_distance_m=cat("forward_distance_m"),
+        min_eye_distance_m=cat("min_eye_distance_m"),
+        final_eye_distance_m=cat("final_eye_distance_m"),
+        fell=cat("fell"),
+        fell_time_s=cat("fell_time_s"),
+        physics_steps=sum(p.physics_steps for p in parts),
+    )
+
+
+class _Lane:
+    """One worker's share of the population, run through a whole episode."""
+
+    def __init__(self, ev: PopulationEvaluator, index: int):
+        self.ev = ev
+        self.data = [mujoco.MjData(ev.model)]
+        self.rollout = rollout.Rollout(nthread=0)  # steps on the lane's own thread
+        self.models: list[mujoco.MjModel] = []
+
+    def close(self) -> None:
+        self.rollout.close()
+
+    def run(self, genomes: np.ndarray) -> tuple[EpisodeResult, Recording | None]:
+        ev, spec = self.ev, self.ev.episode
+        P, m, nsub, layout = genomes.shape[0], ev.model, ev.substeps, ev.layout
+        ctl = ev.controller(genomes)
+        state = np.tile(ev._state0, (P, 1))
+        sd = np.tile(ev._sensor0, (P, 1))
+        qpos = layout.slices["qpos"]
+        ctl.reset(sd[:, qpos])
+        acc = FitnessAccumulator(ev.fitness_spec, P)
+        ctrl = np.empty((P, nsub, m.nu))
+        st_out = np.empty((P, nsub, state.shape[1]))
+        sd_out = np.empty((P, nsub, m.nsensordata))
+        warm = np.zeros((P, m.nv))
+        start_x = layout.torso_position(sd)[:, 0].copy()
+        min_eye = np.full(P, np.inf)
+        fell_time = np.full(P, np.nan)
+        active = np.ones(P, dtype=bool)
+        early = spec.early_stop
+        rec = self._start_recording(P, state, sd) if spec.record else None
+        physics_steps = 0
+        for t in range(spec.steps):
+            body = layout.body_state(sd)
+            geometry = eye_geometry(body)
+            acc.add(geometry, body, active if early else None)
+            np.minimum(min_eye, _horizontal_eye_distance(geometry, body), out=min_eye,
+                       where=active)
+            fallen = (body.torso_height < ev.fall_height) & np.isnan(fell_time)
+            fell_time[fallen] = t * CONTROL_DT
+            if early:
+                active &= np.isnan(fell_time)
+            ctrl[:] = ctl.tick(body, sd[:, qpos], geometry)[:, None, :]
+            rows = np.flatnonzero(active) if early else slice(None)
+            n = rows.size if early else P
+            if n == 0:
+                break
+            self._step(state, sd, ctrl, warm, st_out[:n], sd_out[:n], rows)
+            physics_steps += n * nsub
+            if rec is not None:
+                rec.states[t + 1], rec.sensordata[t + 1] = state, sd
+                rec.targets[t] = ctrl[:, 0, :]
+        body = layout.body_state(sd)
+        final_eye = _horizontal_eye_distance(eye_geometry(body), body)
+        terms = acc.terms()
+        fitness = acc.total.copy()
+        if early:
+            # Steps after the fall were not simulated: they earn the height penalty and
+            # nothing else (a fallen body is out of its band), which keeps E comparable.
+            lost = (spec.steps - acc.active_steps).astype(float)
+            terms["penalty"] = terms["penalty"] - ev.fitness_spec.penalty * lost
+            fitness -= ev.fitness_spec.penalty * lost
+        result = EpisodeResult(
+            fitness=fitness, terms=terms,
+            in_band_fraction=acc.in_band_steps / spec.steps,
+            forward_distance_m=layout.torso_position(sd)[:, 0] - start_x,
+            min_eye_distance_m=np.minimum(min_eye, final_eye),
+            final_eye_distance_m=final_eye,
+            fell=~np.isnan(fell_time), fell_time_s=fell_time,
+            physics_steps=physics_steps)
+        return result, rec
+
+    def _step(self, state: np.ndarray, sensordata: np.ndarray, ctrl: np.ndarray,
+              warm: np.ndarray, st: np.ndarray, sd: np.ndarray, rows) -> None:
+        """One tick of physics for `rows`: state, sensordata and warm-start updated."""
+        n = st.shape[0]
+        if len(self.models) != n:
+            self.models = [self.ev.model] * n
+        self.rollout.rollout(self.models, self.data, state[rows], ctrl[rows],
+                             nstep=self.ev.substeps, initial_warmstart=warm[rows], state=st,
+                             sensordata=sd, skip_checks=True)
+        qv, h = self.ev._qvel, self.ev.model.opt.timestep
+        before = st[:, -2, qv] if self.ev.substeps > 1 else state[rows][:, qv]
+        warm[rows] = (st[:, -1, qv] - before) / h
+        state[rows] = st[:, -1]
+        sensordata[rows] = sd[:, -1]
+
+    def _start_recording(self, P: int, state: np.ndarray, sd: np.ndarray) -> Recording:
+        T = self.ev.episode.steps
+        rec = Recording(np.full((T + 1, P, state.shape[1]), np.nan),
+                        np.full((T + 1, P, sd.shape[1]), np.nan),
+                        np.full((T, P, self.ev.model.nu), np.nan))
+        rec.states[0], rec.sensordata[0] = state, sd
+        return rec

@@ -1,0 +1,59 @@
+"""Evaluate a population on a Ray cluster: the same evaluator, one chunk per task.
+
+Every individual's episode depends on its genome alone (see sim/evaluator.py), so
+splitting the population into chunks gives bit-identical fitness to the local backend.
+Workers rebuild the model from its variant name (an MjModel is not sent over the wire).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.errors import ConfigError
+
+
+def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_stop: bool,
+                    genomes: np.ndarray) -> tuple[np.ndarray, int]:
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.evolve import brain_from_dict
+    from sim.variants import build_variant
+
+    built = build_variant(model, scale=scale)
+    with PopulationEvaluator(built, brain_from_dict(brain),
+                             EpisodeSpec(steps=steps, early_stop=early_stop), workers=1) as ev:
+        r = ev.evaluate(genomes)
+    return r.fitness, r.physics_steps
+
+
+class RayEvaluation:
+    """Callable genomes -> (fitness, physics steps), like the local evaluation."""
+
+    def __init__(self, model: str, scale: float, brain: dict, steps: int, early_stop: bool,
+                 address: str | None = None, num_cpus: int | None = None,
+                 chunks: int | None = None):
+        try:
+            import ray
+        except ImportError:
+            raise ConfigError("--backend ray needs Ray: pip install 'trex-gait[cluster]'") from None
+        self.ray = ray
+        if not ray.is_initialized():
+            try:
+                if address:
+                    ray.init(address=address, include_dashboard=False, log_to_driver=False)
+                else:
+                    ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+            except (ConnectionError, ValueError, RuntimeError) as e:
+                raise ConfigError(f"cannot reach a Ray cluster at {address or 'local'}: {e}; "
+                                  f"start one with 'ray start --head' or drop --address") from None
+        self.remote = ray.remote(_evaluate_chunk)
+        self.args = (model, scale, brain, steps, early_stop)
+        self.chunks = chunks or max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+    def __call__(self, genomes: np.ndarray) -> tuple[np.ndarray, int]:
+        parts = np.array_split(np.asarray(genomes, dtype=float), min(self.chunks, len(genomes)))
+        refs = [self.remote.remote(*self.args, part) for part in parts if len(part)]
+        results = self.ray.get(refs)
+        return (np.concatenate([f for f, _ in results]), int(sum(s for _, s in results)))
+
+    def close(self) -> None:
+        """The cluster outlives the run; a local instance ends with the process."""

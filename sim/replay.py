@@ -1,0 +1,82 @@
+"""Re-simulate one genome, report its episode, and render it to a video."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import mujoco
+import numpy as np
+
+from controller.brain import BrainConfig
+from controller.errors import ConfigError
+from sim.builder import BuiltModel
+from sim.evaluator import STATE_SPEC, EpisodeResult, EpisodeSpec, PopulationEvaluator, Recording
+
+VIDEO_FPS = 30
+
+
+def replay(built: BuiltModel, genome: np.ndarray, brain: BrainConfig, steps: int,
+           record: bool = False) -> tuple[EpisodeResult, Recording | None]:
+    """One genome through the very evaluator evolution used, so E matches bit for bit."""
+    with PopulationEvaluator(built, brain, EpisodeSpec(steps=steps, record=record)) as ev:
+        result = ev.evaluate(np.asarray(genome, dtype=float)[None, :])
+        return result, ev.last_recording
+
+
+def report(result: EpisodeResult, steps: int) -> dict:
+    """The JSON report of one replayed individual (row 0 of `result`)."""
+    def num(v) -> float | None:
+        v = float(v)
+        return v if math.isfinite(v) else None
+
+    out = {
+        "steps": steps,
+        "seconds": steps / 60.0,
+        "fitness": num(result.fitness[0]),
+        "forward_distance_m": num(result.forward_distance_m[0]),
+        "min_eye_distance_m": num(result.min_eye_distance_m[0]),
+        "final_eye_distance_m": num(result.final_eye_distance_m[0]),
+        "in_band_fraction": num(result.in_band_fraction[0]),
+        "fell": bool(result.fell[0]),
+        "fell_time_s": num(result.fell_time_s[0]),
+    }
+    out.update({f"term_{k}": num(v[0]) for k, v in result.terms.items()})
+    return out
+
+
+def render_video(built: BuiltModel, recording: Recording, path: str | os.PathLike[str],
+                 width: int = 640, height: int = 360, camera: str = "track") -> int:
+    """Render the recorded episode with MuJoCo's offscreen renderer; returns frame count."""
+    import imageio.v2 as imageio
+
+    from controller.atomic import atomic_path
+
+    suffix = os.path.splitext(str(path))[1].lower()
+    if suffix not in (".mp4", ".gif"):
+        raise ConfigError(f"--video {path}: use a .mp4 or .gif file name")
+    model = built.model
+    data = mujoco.MjData(model)
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as e:  # no GL context: say how to get one
+        raise ConfigError(f"cannot render offscreen ({e}); set MUJOCO_GL=egl (Mesa) or "
+                          f"MUJOCO_GL=osmesa") from None
+    every = max(1, round(60 / VIDEO_FPS))
+    frames = []
+    try:
+        for state in recording.states[::every, 0]:
+            if not np.all(np.isfinite(state)):
+                break
+            mujoco.mj_setState(model, data, state, STATE_SPEC)
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=camera)
+            frames.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    with atomic_path(path, suffix=suffix) as tmp:
+        if suffix == ".gif":
+            imageio.mimsave(tmp, frames, duration=1000 / VIDEO_FPS, loop=0)
+        else:
+            imageio.mimsave(tmp, frames, fps=VIDEO_FPS, macro_block_size=8)
+    return len(frames)

@@ -1,0 +1,83 @@
+"""The population evaluator: determinism, agreement with the single-body path, early stop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.brain import BrainConfig, Controller
+from controller.fitness import FitnessAccumulator, FitnessSpec
+from controller.genome import N_GENES
+from controller.observation import eye_geometry
+from sim.evaluator import EpisodeSpec, PopulationEvaluator
+from tests.conftest import built
+
+
+@pytest.fixture(scope="module")
+def genomes():
+    return np.random.default_rng(0).uniform(-2, 2, (12, N_GENES))
+
+
+def test_bit_identical_whatever_the_worker_count_and_position(genomes):
+    b = built("tail")
+    spec = EpisodeSpec(steps=240)
+    with PopulationEvaluator(b, BrainConfig(), spec, workers=1) as one, \
+            PopulationEvaluator(b, BrainConfig(), spec, workers=2) as two, \
+            PopulationEvaluator(b, BrainConfig(), spec, workers=3) as three:
+        f1 = one.evaluate(genomes).fitness
+        np.testing.assert_array_equal(two.evaluate(genomes).fitness, f1)
+        np.testing.assert_array_equal(three.evaluate(genomes).fitness, f1)
+        flipped = three.evaluate(genomes[::-1]).fitness[::-1]
+        np.testing.assert_array_equal(flipped, f1)
+        alone = np.array([one.evaluate(g[None]).fitness[0] for g in genomes[:3]])
+        np.testing.assert_array_equal(alone, f1[:3])
+
+
+def test_matches_the_single_body_path(genomes):
+    """Evaluator vs. SimWorld stepping with the controller called per tick (same physics
+    but a continuously warm-started solver), over a 2 s stand-up: close, not identical."""
+    from sim.body import SimJoints, SimSensors, SimWorld
+
+    b = built("tail")
+    g = genomes[0]
+    with PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=120)) as ev:
+        fast = ev.evaluate(g[None])
+    world = SimWorld(b)
+    joints, sensors = SimJoints(world, lockstep=True), SimSensors(world)
+    ctl = Controller(g, BrainConfig(), joints.joint_names, joints.limits, world.data.ctrl.copy())
+    ctl.reset(joints.read().positions)
+    acc = FitnessAccumulator(FitnessSpec(b.morphology.fitness_weights, b.height_band_m), 1)
+    for _ in range(120):
+        body = sensors.body_state()
+        acc.add(eye_geometry(body), body)
+        joints.command(ctl.tick(body, joints.read().positions)[0])
+    assert acc.total[0] == pytest.approx(fast.fitness[0], rel=1e-3)
+    assert world.torso_position()[0] == pytest.approx(fast.forward_distance_m[0], abs=0.02)
+
+
+def test_result_fields_are_consistent(genomes):
+    b = built("biped")
+    with PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=300), workers=2) as ev:
+        r = ev.evaluate(genomes)
+    total = sum(r.terms[k] for k in ("heading", "pitch", "roll", "penalty"))
+    np.testing.assert_allclose(total, r.fitness)
+    assert np.all((r.in_band_fraction >= 0) & (r.in_band_fraction <= 1))
+    np.testing.assert_allclose(-r.terms["penalty"] / 100, 300 * (1 - r.in_band_fraction))
+    assert np.all(r.min_eye_distance_m <= r.final_eye_distance_m + 1e-12)
+    assert np.array_equal(r.fell, ~np.isnan(r.fell_time_s))
+    assert r.physics_steps == 12 * 300 * 4
+
+
+def test_early_stop_is_off_by_default_and_charges_the_lost_steps(genomes):
+    b = built("tail")
+    with PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=400), workers=2) as full, \
+            PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=400, early_stop=True),
+                                workers=2) as early:
+        assert not EpisodeSpec().early_stop
+        rf, re = full.evaluate(genomes), early.evaluate(genomes)
+    assert re.physics_steps < rf.physics_steps and rf.fell.any()
+    standing = ~rf.fell
+    np.testing.assert_array_equal(re.fitness[standing], rf.fitness[standing])
+    # A fallen individual loses its posture and heading terms after the fall and pays the
+    # penalty for every missing step, so its E can only be lower or equal.
+    assert np.all(re.fitness[rf.fell] <= rf.fitness[rf.fell] + 1e-9)

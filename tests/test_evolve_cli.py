@@ -1,0 +1,164 @@
+"""`trex evolve` and `trex replay` as a user runs them."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from calibration.cli import main
+from controller import genome as genome_io
+
+SMALL = ["--population", "8", "--steps", "60", "--workers", "2"]
+
+
+def history(path):
+    with open(path / "history.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def without_wall(rows):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+def test_evolve_writes_the_run_folder_and_json(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["evolve", *SMALL, "--generations", "3", "--seed", "5", "--out", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("evaluations", "physics_steps", "wall_s", "best_fitness"):
+        assert key in summary
+    assert summary["evaluations"] == 8 + 7 + 7  # the elite keeps its fitness
+    assert summary["physics_steps"] == summary["evaluations"] * 60 * 4
+    rows = history(out)
+    assert [int(r["generation"]) for r in rows] == [1, 2, 3]
+    assert {"generation", "best", "mean", "std", "evaluations", "wall_s"} <= set(rows[0])
+    assert (out / "fitness.png").read_bytes()[:4] == b"\x89PNG"
+    _, meta = genome_io.load(out / "best.npz", model="tail")
+    assert meta.fitness == pytest.approx(summary["best_fitness"]) and meta.seed == 5
+    assert "population = 8" in (out / "config.toml").read_text()
+
+
+@pytest.mark.parametrize("optimizer", ["rex", "cmaes"])
+def test_resume_ends_exactly_like_an_uninterrupted_run(tmp_path, optimizer):
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    args = [*SMALL, "--seed", "2", "--optimizer", optimizer]
+    assert main(["evolve", *args, "--generations", "4", "--out", str(whole)]) == 0
+    assert main(["evolve", *args, "--generations", "2", "--out", str(split)]) == 0
+    assert main(["evolve", *args, "--generations", "4", "--out", str(split), "--resume"]) == 0
+    assert without_wall(history(split)) == without_wall(history(whole))
+    a, _ = genome_io.load(whole / "best.npz")
+    b, _ = genome_io.load(split / "best.npz")
+    np.testing.assert_array_equal(a, b)
+
+
+def test_resume_refuses_a_different_run_and_a_corrupt_checkpoint(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["evolve", *SMALL, "--generations", "1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["evolve", *SMALL, "--generations", "2", "--out", str(out), "--resume",
+                 "--model", "biped"]) == 2
+    err = capsys.readouterr().err
+    assert "model: run has 'tail', now 'biped'" in err and err.count("\n") == 1
+    assert main(["evolve", *SMALL, "--generations", "2", "--out", str(out), "--resume",
+                 "--mutation-rate", "0.3"]) == 2
+    assert "ga.mutation_rate" in capsys.readouterr().err
+    data = (out / "checkpoint.npz").read_bytes()
+    (out / "checkpoint.npz").write_bytes(data[: len(data) // 2])
+    assert main(["evolve", *SMALL, "--generations", "2", "--out", str(out), "--resume"]) == 2
+    assert "corrupt or truncated checkpoint" in capsys.readouterr().err
+    assert len(history(out)) == 1  # nothing was restarted or overwritten
+    assert main(["evolve", *SMALL, "--generations", "2", "--out", str(out)]) == 2
+    assert "already holds files" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--population", "2"], "--population must be between 4"),
+    (["--steps", "0"], "--steps must be between 1"),
+    (["--model", "raptor", "--generations", "1"], "choose one of"),
+    (["--mutation-rate", "1.5", "--generations", "1"], "mutation rate must be in [0, 1]"),
+    (["--workers", "0", "--generations", "1"], "--workers must be between 1"),
+])
+def test_bad_numbers_exit_2_with_one_line(tmp_path, argv, needle):
+    r = subprocess.run([sys.executable, "-m", "calibration.cli", "evolve", *argv, "--out",
+                        str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert needle in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_ctrl_c_leaves_a_checkpoint_and_exits_cleanly(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "calibration.cli", "evolve", "--population", "8", "--steps",
+         "300", "--generations", "1000", "--workers", "1", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "checkpoint.npz").exists():  # wait for the first generation
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no checkpoint within 120 s"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "interrupted" in err and "--resume" in err and "Traceback" not in err
+    done = len(history(out))
+    assert done >= 1
+    assert main(["evolve", "--population", "8", "--steps", "300", "--generations",
+                 str(done + 1), "--workers", "1", "--out", str(out), "--resume"]) == 0
+    assert len(history(out)) == done + 1
+
+
+def test_replay_reproduces_the_evolved_fitness_and_renders(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["evolve", *SMALL, "--generations", "2", "--out", str(out)]) == 0
+    capsys.readouterr()
+    gif = tmp_path / "gait.gif"
+    assert main(["replay", str(out / "best.npz"), "--model", "tail", "--json",
+                 "--video", str(gif)]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    _, meta = genome_io.load(out / "best.npz")
+    assert rep["fitness"] == meta.fitness  # the same evaluator, bit for bit
+    for key in ("forward_distance_m", "min_eye_distance_m", "final_eye_distance_m",
+                "in_band_fraction", "fell", "term_heading", "term_pitch", "term_roll",
+                "term_penalty"):
+        assert key in rep
+    assert gif.read_bytes()[:3] == b"GIF" and rep["video_frames"] == 31
+    assert main(["replay", str(out / "best.npz"), "--model", "biped"]) == 2
+
+
+def test_replay_refuses_a_missing_or_foreign_file(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "nope.npz")]) == 2
+    assert "no such genome file" in capsys.readouterr().err
+    bad = tmp_path / "bad.npz"
+    bad.write_text("hello")
+    assert main(["replay", str(bad)]) == 2
+
+
+@pytest.mark.skipif(os.environ.get("TREX_SKIP_RAY") == "1", reason="TREX_SKIP_RAY=1")
+def test_ray_backend_matches_local(tmp_path):
+    pytest.importorskip("ray")
+    import ray
+
+    from controller.brain import BrainConfig
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.evolve import _brain_dict
+    from sim.ray_backend import RayEvaluation
+    from tests.conftest import built
+
+    genomes = np.random.default_rng(3).uniform(-2, 2, (6, genome_io.N_GENES))
+    with PopulationEvaluator(built("tail"), BrainConfig(), EpisodeSpec(steps=90)) as ev:
+        local = ev.evaluate(genomes)
+    try:
+        remote = RayEvaluation("tail", 1.0, _brain_dict(BrainConfig()), 90, False, num_cpus=2)
+        fitness, steps = remote(genomes)
+    finally:
+        ray.shutdown()
+    np.testing.assert_array_equal(fitness, local.fitness)
+    assert steps == local.physics_steps
