@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from controller.errors import TrexError
 
-COMMANDS = ("model", "view", "cpg", "evolve", "replay")
+COMMANDS = ("model", "view", "cpg", "evolve", "replay", "emulate")
 EXIT_USAGE = 2
 
 

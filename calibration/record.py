@@ -1,0 +1,158 @@
+"""The calibration record: which servo drives which joint, and how its ticks map to radians.
+
+Per joint: servo ID and model, zero (the Present Position at the model's zero angle,
+i.e. the straight leg), direction (+1: ticks grow with the joint angle, −1: mirrored),
+and the allowed range in ticks; plus the rig's length scale. Saved as versioned JSON,
+written atomically. Loading validates everything and returns nothing on failure, with a
+message that names the file and the field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+
+from controller.atomic import write_text_atomic
+from controller.errors import FileFormatError
+from hw.control_table import MODELS
+
+VERSION = 1
+DEFAULT_RIG_SCALE = 1.0 / 20.0  # 1:20 with XL430-W250 servos (docs/calibration.md)
+POSITION_RANGE = (0, 4095)  # single-turn position mode
+
+
+@dataclass(frozen=True)
+class JointCalibration:
+    joint: str
+    servo_id: int
+    servo_model: str
+    zero_ticks: int
+    direction: int
+    min_ticks: int
+    max_ticks: int
+
+
+@dataclass(frozen=True)
+class Calibration:
+    joints: tuple[JointCalibration, ...]
+    rig_scale: float = DEFAULT_RIG_SCALE
+    version: int = VERSION
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.joint for j in self.joints)
+
+    @property
+    def servo_ids(self) -> tuple[int, ...]:
+        return tuple(j.servo_id for j in self.joints)
+
+    def to_json(self) -> str:
+        d = {"version": self.version, "rig_scale": self.rig_scale,
+             "joints": [asdict(j) for j in self.joints]}
+        return json.dumps(d, indent=2) + "\n"
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        write_text_atomic(path, self.to_json())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Calibration:
+        where = str(path)
+        try:
+            with open(path) as f:
+                raw = json.load(f)
+        except FileNotFoundError:
+            raise FileFormatError(f"{where}: no such calibration file; make one with "
+                                  f"'trex calibrate --port PORT --out {where}'") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise FileFormatError(f"{where}: not a JSON calibration file ({e})") from None
+        return cls.from_dict(raw, where)
+
+    @classmethod
+    def from_dict(cls, raw: object, where: str = "calibration") -> Calibration:
+        def bad(field: str, why: str) -> FileFormatError:
+            return FileFormatError(f"{where}: {field}: {why}")
+
+        if not isinstance(raw, dict):
+            raise bad("(top level)", "expected a JSON object")
+        version = raw.get("version")
+        if version != VERSION:
+            raise bad("version", f"{version!r} is not a calibration version this trex-gait "
+                                 f"reads (expected {VERSION})")
+        scale = raw.get("rig_scale", DEFAULT_RIG_SCALE)
+        if isinstance(scale, bool) or not isinstance(scale, int | float) or \
+                not math.isfinite(scale) or not 0 < scale <= 10:
+            raise bad("rig_scale", f"must be a number in (0, 10], got {scale!r}")
+        joints_raw = raw.get("joints")
+        if not isinstance(joints_raw, list) or not joints_raw:
+            raise bad("joints", "missing or empty; expected a list of joints")
+        joints, seen_ids, seen_names = [], set(), set()
+        for i, j in enumerate(joints_raw):
+            joints.append(_joint(j, f"joints[{i}]", bad))
+            jc = joints[-1]
+            if jc.servo_id in seen_ids:
+                raise bad(f"joints[{i}].servo_id", f"duplicate servo ID {jc.servo_id}")
+            if jc.joint in seen_names:
+                raise bad(f"joints[{i}].joint", f"duplicate joint {jc.joint!r}")
+            seen_ids.add(jc.servo_id)
+            seen_names.add(jc.joint)
+        return cls(tuple(joints), float(scale), VERSION)
+
+    def require_joints(self, names: tuple[str, ...] | list[str], where: str) -> None:
+        missing = [n for n in names if n not in self.joint_names]
+        if missing:
+            raise FileFormatError(f"{where}: missing joint(s) {missing}; the calibration has "
+                                  f"{list(self.joint_names)}")
+
+
+def _joint(j: object, field: str, bad) -> JointCalibration:
+    if not isinstance(j, dict):
+        raise bad(field, "expected an object")
+    keys = ("joint", "servo_id", "servo_model", "zero_ticks", "direction", "min_ticks",
+            "max_ticks")
+    for k in keys:
+        if k not in j:
+            raise bad(f"{field}.{k}", "missing")
+    if not isinstance(j["joint"], str) or not j["joint"]:
+        raise bad(f"{field}.joint", f"must be a joint name, got {j['joint']!r}")
+    for k in ("servo_id", "zero_ticks", "direction", "min_ticks", "max_ticks"):
+        v = j[k]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise bad(f"{field}.{k}", f"must be a whole number, got {v!r}")
+    if j["servo_model"] not in MODELS:
+        raise bad(f"{field}.servo_model", f"{j['servo_model']!r} is not one of "
+                                          f"{', '.join(MODELS)}")
+    if not 0 <= j["servo_id"] <= 252:
+        raise bad(f"{field}.servo_id", f"must be 0–252, got {j['servo_id']}")
+    if j["direction"] not in (1, -1):
+        raise bad(f"{field}.direction", f"must be 1 or -1, got {j['direction']}")
+    lo, hi = POSITION_RANGE
+    for k in ("zero_ticks", "min_ticks", "max_ticks"):
+        if not lo <= j[k] <= hi:
+            raise bad(f"{field}.{k}", f"{j[k]} is outside the servo's range {lo}–{hi}")
+    if j["min_ticks"] >= j["max_ticks"]:
+        raise bad(f"{field}.min_ticks", f"min {j['min_ticks']} must be below max "
+                                        f"{j['max_ticks']}")
+    return JointCalibration(**{k: j[k] for k in keys})
+
+
+def calibration_for_model(model: str, servo_model: str = "xl430",
+                          rig_scale: float = DEFAULT_RIG_SCALE) -> Calibration:
+    """One servo per actuated joint (IDs 1..n), zero at 2048, right leg mirrored.
+
+    The range is the model's joint range in ticks. This is what `trex emulate --model`
+    builds its virtual servos from, so the file it writes matches them exactly.
+    """
+    from calibration.convert import TICKS_PER_RAD
+    from sim.variants import build_variant
+
+    built = build_variant("tail" if model == "rig" else model)
+    joints = []
+    for i, name in enumerate(built.joint_names):
+        lo, hi = built.model.joint(name).range
+        direction = -1 if name.startswith("right_") else 1
+        a, b = sorted(2048 + direction * x * TICKS_PER_RAD for x in (lo, hi))
+        joints.append(JointCalibration(name, i + 1, servo_model, 2048, direction,
+                                       max(0, math.floor(a)), min(4095, math.ceil(b))))
+    return Calibration(tuple(joints), rig_scale)

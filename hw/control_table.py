@@ -1,0 +1,146 @@
+"""X-series control tables (XL430-W250, XM430-W350) as pure data.
+
+``name -> Item(address, size, …)`` plus each model's defaults, ranges and physical
+constants. Used by the virtual servos (which enforce the rules) and by the driver and
+calibration (which only need addresses, sizes and units).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+TICKS_PER_TURN = 4096
+CENTER_TICK = 2048  # Present Position 2048 is 0 rad
+VELOCITY_UNIT_RPM = 0.229
+BUS_WATCHDOG_UNIT_S = 0.020
+RETURN_DELAY_UNIT_S = 2e-6
+BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
+              6: 4_000_000, 7: 4_500_000}
+POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
+
+# Hardware Error Status bits
+HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_ENCODER, HW_ELECTRICAL_SHOCK, HW_OVERLOAD = 0, 2, 3, 4, 5
+
+
+class Item(NamedTuple):
+    address: int
+    size: int
+    eeprom: bool
+    writable: bool
+    low: int
+    high: int
+    default: int = 0
+
+    @property
+    def signed(self) -> bool:
+        return self.low < 0
+
+
+def _items(**over: tuple) -> dict[str, Item]:
+    base: dict[str, Item] = {
+        "model_number": Item(0, 2, True, False, 0, 65535),
+        "model_information": Item(2, 4, True, False, 0, 2**31 - 1),
+        "firmware_version": Item(6, 1, True, False, 0, 255, 46),
+        "id": Item(7, 1, True, True, 0, 252, 1),
+        "baud_rate": Item(8, 1, True, True, 0, 7, 1),
+        "return_delay_time": Item(9, 1, True, True, 0, 254, 250),
+        "drive_mode": Item(10, 1, True, True, 0, 13, 0),
+        "operating_mode": Item(11, 1, True, True, 1, 16, 3),
+        "secondary_id": Item(12, 1, True, True, 0, 255, 255),
+        "protocol_type": Item(13, 1, True, True, 1, 2, 2),
+        "homing_offset": Item(20, 4, True, True, -1_044_479, 1_044_479, 0),
+        "moving_threshold": Item(24, 4, True, True, 0, 1023, 10),
+        "temperature_limit": Item(31, 1, True, True, 0, 100, 72),
+        "max_voltage_limit": Item(32, 2, True, True, 60, 140, 140),
+        "min_voltage_limit": Item(34, 2, True, True, 60, 140, 60),
+        "pwm_limit": Item(36, 2, True, True, 0, 885, 885),
+        "velocity_limit": Item(44, 4, True, True, 0, 1023, 265),
+        "max_position_limit": Item(48, 4, True, True, 0, 4095, 4095),
+        "min_position_limit": Item(52, 4, True, True, 0, 4095, 0),
+        "shutdown": Item(63, 1, True, True, 0, 255, 52),
+        "torque_enable": Item(64, 1, False, True, 0, 1, 0),
+        "led": Item(65, 1, False, True, 0, 1, 0),
+        "status_return_level": Item(68, 1, False, True, 0, 2, 2),
+        "registered_instruction": Item(69, 1, False, False, 0, 1, 0),
+        "hardware_error_status": Item(70, 1, False, False, 0, 255, 0),
+        "velocity_i_gain": Item(76, 2, False, True, 0, 16383, 1000),
+        "velocity_p_gain": Item(78, 2, False, True, 0, 16383, 100),
+        "position_d_gain": Item(80, 2, False, True, 0, 16383, 4000),
+        "position_i_gain": Item(82, 2, False, True, 0, 16383, 0),
+        "position_p_gain": Item(84, 2, False, True, 0, 16383, 640),
+        "feedforward_2nd_gain": Item(88, 2, False, True, 0, 16383, 0),
+        "feedforward_1st_gain": Item(90, 2, False, True, 0, 16383, 0),
+        "bus_watchdog": Item(98, 1, False, True, 0, 127, 0),
+        "goal_pwm": Item(100, 2, False, True, -885, 885, 0),
+        "goal_velocity": Item(104, 4, False, True, -1023, 1023, 0),
+        "profile_acceleration": Item(108, 4, False, True, 0, 32767, 0),
+        "profile_velocity": Item(112, 4, False, True, 0, 32767, 0),
+        "goal_position": Item(116, 4, False, True, -1_048_575, 1_048_575, 0),
+        "realtime_tick": Item(120, 2, False, False, 0, 32767, 0),
+        "moving": Item(122, 1, False, False, 0, 1, 0),
+        "moving_status": Item(123, 1, False, False, 0, 255, 0),
+        "present_pwm": Item(124, 2, False, False, -885, 885, 0),
+        "present_load": Item(126, 2, False, False, -1000, 1000, 0),
+        "present_velocity": Item(128, 4, False, False, -(2**31), 2**31 - 1, 0),
+        "present_position": Item(132, 4, False, False, -(2**31), 2**31 - 1, 0),
+        "velocity_trajectory": Item(136, 4, False, False, -(2**31), 2**31 - 1, 0),
+        "position_trajectory": Item(140, 4, False, False, -(2**31), 2**31 - 1, 0),
+        "present_input_voltage": Item(144, 2, False, False, 0, 1000, 120),
+        "present_temperature": Item(146, 1, False, False, 0, 255, 30),
+    }
+    for name, fields in over.items():
+        base[name] = Item(*fields)
+    return base
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """One X-series model: control table, allowed operating modes and physics."""
+
+    name: str
+    model_number: int
+    items: dict[str, Item]
+    operating_modes: frozenset[int]
+    stall_torque_nm: float  # at 12 V
+    no_load_rpm: float  # at 12 V
+    load_item: str  # what address 126 reports
+    load_unit: float  # N·m per unit of the load item at stall scale
+    mass_kg: float
+    by_address: dict[int, tuple[str, Item]] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "by_address",
+                           {it.address: (n, it) for n, it in self.items.items()})
+
+    @property
+    def table_size(self) -> int:
+        return max(it.address + it.size for it in self.items.values())
+
+
+XL430_W250 = ServoModel(
+    name="xl430", model_number=1060, items=_items(),
+    operating_modes=frozenset({1, 3, 4, 16}), stall_torque_nm=1.5, no_load_rpm=57.0,
+    load_item="present_load", load_unit=1.5 / 1000.0, mass_kg=0.0573,
+)
+
+XM430_W350 = ServoModel(
+    name="xm430", model_number=1020,
+    items=_items(
+        temperature_limit=(31, 1, True, True, 0, 100, 80),
+        max_voltage_limit=(32, 2, True, True, 95, 160, 160),
+        min_voltage_limit=(34, 2, True, True, 95, 160, 95),
+        current_limit=(38, 2, True, True, 0, 1193, 1193),
+        velocity_limit=(44, 4, True, True, 0, 1023, 200),
+        velocity_i_gain=(76, 2, False, True, 0, 16383, 1920),
+        position_d_gain=(80, 2, False, True, 0, 16383, 0),
+        position_p_gain=(84, 2, False, True, 0, 16383, 800),
+        goal_current=(102, 2, False, True, -1193, 1193, 0),
+        present_load=(126, 2, False, False, -1193, 1193, 0),
+    ),
+    operating_modes=frozenset({0, 1, 3, 4, 5, 16}), stall_torque_nm=4.1, no_load_rpm=46.0,
+    load_item="present_load", load_unit=4.1 / 1193.0, mass_kg=0.082,
+)
+
+MODELS: dict[str, ServoModel] = {"xl430": XL430_W250, "xm430": XM430_W350}
+BY_NUMBER: dict[int, ServoModel] = {m.model_number: m for m in MODELS.values()}

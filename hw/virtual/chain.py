@@ -1,0 +1,249 @@
+"""A daisy chain of virtual servos: decodes instruction packets, produces status replies."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+from hw import protocol as p
+from hw.control_table import RETURN_DELAY_UNIT_S, ServoModel
+from hw.virtual.faults import FaultInjector
+from hw.virtual.plant import KinematicServoPlant, ServoPlant
+from hw.virtual.servo import VirtualServo
+
+
+class Reply(NamedTuple):
+    data: bytes
+    delay_s: float  # wait this long (from the request) before sending
+
+
+class VirtualChain:
+    """Servos on one bus. Thread-safe: the pty server and a plant may call in."""
+
+    def __init__(self, models: dict[int, ServoModel], plant: ServoPlant | None = None,
+                 faults: FaultInjector | None = None,
+                 clock: Callable[[], float] = time.monotonic,
+                 start_ticks: dict[int, float] | None = None):
+        self.clock = clock
+        self.plant = plant or KinematicServoPlant(clock())
+        self.faults = faults or FaultInjector([])
+        self.lock = threading.RLock()
+        self.servos: list[VirtualServo] = []
+        for key, (dxl_id, model) in enumerate(sorted(models.items())):
+            ticks = (start_ticks or {}).get(dxl_id, 2048.0)
+            self.servos.append(VirtualServo(key, dxl_id, model, self.plant, ticks))
+        self.packets_handled = 0
+
+    def by_id(self, dxl_id: int) -> VirtualServo | None:
+        for s in self.servos:
+            if s.dxl_id == dxl_id:
+                return s
+        return None
+
+    def tick(self) -> None:
+        """Advance the physics to now and check the bus watchdogs."""
+        with self.lock:
+            now = self.clock()
+            self.plant.advance(now)
+            for s in self.servos:
+                s.check_watchdog(now)
+                s.refresh()
+
+    # -- packet handling ----------------------------------------------------------------
+    def handle(self, packet: p.Packet) -> list[Reply]:
+        with self.lock:
+            now = self.clock()
+            self.plant.advance(now)
+            for s in self.servos:
+                s.check_watchdog(now)
+                s.refresh()
+            self.packets_handled += 1
+            return self._dispatch(packet, now)
+
+    def crc_error(self, raw: bytes) -> list[Reply]:
+        """A packet with a bad CRC: the addressed servo answers CRC Error (not broadcast)."""
+        with self.lock:
+            s = self.by_id(raw[4]) if len(raw) > 4 else None
+            if s is None or s.get("status_return_level") == 0:
+                return []
+            return self._status(s, p.ERR_CRC, b"", self._delay(s))
+
+    def _targets(self, packet: p.Packet) -> list[VirtualServo]:
+        if packet.dxl_id == p.BROADCAST_ID:
+            return list(self.servos)
+        s = self.by_id(packet.dxl_id)
+        return [s] if s else []
+
+    def _contact(self, servos, now: float) -> list[VirtualServo]:
+        """Mark contact (watchdog), fire event faults; returns the servos still talking."""
+        alive = []
+        for s in servos:
+            s.last_contact = now
+            for bit in self.faults.on_packet(s.key, s.dxl_id):
+                s.trip(bit)
+            if not self.faults.silent(s.key, s.dxl_id):
+                alive.append(s)
+        return alive
+
+    def _delay(self, s: VirtualServo) -> float:
+        return s.get("return_delay_time") * RETURN_DELAY_UNIT_S
+
+    def _status(self, s: VirtualServo, error: int, params: bytes, delay: float) -> list[Reply]:
+        data = p.encode_status(s.dxl_id, error, params)
+        fault = self.faults.reply_fault(s.dxl_id)
+        if fault is None:
+            return [Reply(data, delay)]
+        kind, value = fault
+        if kind == "drop":
+            return []
+        if kind == "crc":
+            return [Reply(data[:-2] + bytes([data[-2] ^ 0xFF, data[-1] ^ 0x5A]), delay)]
+        if kind == "delay":
+            return [Reply(data, delay + value / 1000.0)]
+        return [Reply(self.faults.garbage(value) + data, delay)]  # garbage
+
+    def _answers(self, s: VirtualServo, level: int) -> bool:
+        """Status Return Level: 0 only Ping, 1 Ping and Read, 2 everything."""
+        return s.get("status_return_level") >= level
+
+    def _dispatch(self, pk: p.Packet, now: float) -> list[Reply]:
+        ins, prm = pk.instruction, pk.params
+        broadcast = pk.dxl_id == p.BROADCAST_ID
+        if ins == p.PING:
+            servos = self._contact(self._targets(pk), now)
+            out, t = [], 0.0
+            for s in sorted(servos, key=lambda s: s.dxl_id):
+                t += self._delay(s) + (0.0003 if broadcast else 0.0)
+                info = s.model.model_number.to_bytes(2, "little") + bytes(
+                    [s.get("firmware_version")])
+                out += self._status(s, s.status_error(), info, t)
+            return out
+        if ins in (p.SYNC_READ, p.FAST_SYNC_READ, p.SYNC_WRITE, p.BULK_READ,
+                   p.FAST_BULK_READ, p.BULK_WRITE):
+            return self._group(pk, now)
+        servos = self._contact(self._targets(pk), now)
+        if not servos:
+            return []
+        s = servos[0]
+        if ins == p.READ:
+            if broadcast or len(prm) != 4:
+                return [] if broadcast else self._status(s, s.status_error(
+                    p.ERR_DATA_LENGTH), b"", self._delay(s))
+            err, data = s.read(p.u16(prm), p.u16(prm, 2))
+            return self._status(s, err, data, self._delay(s)) if self._answers(s, 1) else []
+        if ins in (p.WRITE, p.REG_WRITE):
+            answers = self._answers(s, 2)  # the level before this write applies
+            if len(prm) < 3:
+                err = p.ERR_DATA_LENGTH
+            elif ins == p.WRITE:
+                err = 0
+                for t in servos:
+                    err = t.write(p.u16(prm), prm[2:])
+            else:
+                for t in servos:
+                    t.registered = (p.u16(prm), prm[2:])
+                    t.set("registered_instruction", 1)
+                err = s.status_error()
+            if broadcast or not answers:
+                return []
+            return self._status(s, err if err else s.status_error(), b"", self._delay(s))
+        if ins == p.ACTION:
+            for t in servos:
+                if t.registered is not None:
+                    t.write(*t.registered)
+                    t.registered = None
+                    t.set("registered_instruction", 0)
+            return [] if broadcast or not self._answers(s, 2) else \
+                self._status(s, s.status_error(), b"", self._delay(s))
+        if ins == p.REBOOT:
+            reply = [] if broadcast or not self._answers(s, 2) else \
+                self._status(s, 0, b"", self._delay(s))
+            for t in servos:
+                t.reboot()
+            return reply
+        if ins == p.FACTORY_RESET:
+            option = prm[0] if prm else 0xFF
+            err = s.factory_reset(option)
+            return [] if broadcast or not self._answers(s, 2) else \
+                self._status(s, err, b"", self._delay(s))
+        if ins == p.CLEAR:
+            return [] if broadcast else self._status(s, s.status_error(), b"", self._delay(s))
+        return [] if broadcast else self._status(s, s.status_error(p.ERR_INSTRUCTION), b"",
+                                                 self._delay(s))
+
+    def _group(self, pk: p.Packet, now: float) -> list[Reply]:
+        ins, prm = pk.instruction, pk.params
+        if ins in (p.SYNC_READ, p.FAST_SYNC_READ):
+            address, length = p.u16(prm), p.u16(prm, 2)
+            reads = [(i, address, length) for i in prm[4:]]
+        elif ins == p.SYNC_WRITE:
+            address, length = p.u16(prm), p.u16(prm, 2)
+            body = prm[4:]
+            for k in range(0, len(body) - length, length + 1):
+                s = self.by_id(body[k])
+                if s is not None and self._contact([s], now):
+                    s.write(address, body[k + 1:k + 1 + length])
+            return []
+        elif ins == p.BULK_WRITE:
+            k = 0
+            while k + 5 <= len(prm):
+                dxl_id, address, length = prm[k], p.u16(prm, k + 1), p.u16(prm, k + 3)
+                s = self.by_id(dxl_id)
+                if s is not None and self._contact([s], now):
+                    s.write(address, prm[k + 5:k + 5 + length])
+                k += 5 + length
+            return []
+        else:  # bulk read: [id, addr_l, addr_h, len_l, len_h] × n
+            reads = [(prm[k], p.u16(prm, k + 1), p.u16(prm, k + 3))
+                     for k in range(0, len(prm) - 4, 5)]
+        fast = ins in (p.FAST_SYNC_READ, p.FAST_BULK_READ)
+        out, t, segments = [], 0.0, []
+        for dxl_id, address, length in reads:
+            s = self.by_id(dxl_id)
+            if s is None or not self._contact([s], now):
+                break  # the chain stops answering at the first missing servo
+            t += self._delay(s)
+            err, data = s.read(address, length)
+            if fast:
+                fault = self.faults.reply_fault(s.dxl_id)
+                if fault and fault[0] == "drop":
+                    break
+                segments.append((err, s.dxl_id, data, fault))
+            else:
+                out += self._status(s, err, data, t)
+        if fast:
+            return self._fast_reply(segments, t)
+        return out
+
+    def _fast_reply(self, segments, delay: float) -> list[Reply]:
+        """One status packet for the chain: [ERR ID DATA CRC] per servo, unstuffed.
+
+        Each CRC is the running CRC of the packet so far; the last is the packet's own.
+        """
+        if not segments:
+            return []
+        body = bytearray()
+        for i, (err, dxl_id, data, _) in enumerate(segments):
+            body += bytes([err, dxl_id]) + data
+            if i < len(segments) - 1:
+                body += b"\x00\x00"  # placeholder, filled below
+        n = 1 + len(body) + 2
+        packet = bytearray(p.HEADER + bytes([p.BROADCAST_ID, n & 0xFF, n >> 8, p.STATUS]))
+        start = len(packet)
+        packet += body
+        # Fill the running CRCs of the middle segments.
+        offset = start
+        for _, _, data, _ in segments[:-1]:
+            offset += 2 + len(data)
+            crc = p.crc16(packet[:offset])
+            packet[offset:offset + 2] = bytes([crc & 0xFF, crc >> 8])
+            offset += 2
+        crc = p.crc16(packet)
+        packet += bytes([crc & 0xFF, crc >> 8])
+        kinds = [f[0] for *_, f in segments if f]
+        if "crc" in kinds:
+            packet[-1] ^= 0x5A
+        extra = sum(f[1] for *_, f in segments if f and f[0] == "delay") / 1000.0
+        return [Reply(bytes(packet), delay + extra)]

@@ -1,0 +1,94 @@
+"""What moves the virtual shafts: the plug-in point, and the default servo model.
+
+A plant works in *shaft ticks* (the motor's own encoder, 4096 per turn, before Homing
+Offset and Drive Mode), in real time: `advance(now)` brings every shaft up to `now`.
+`hw` must not import `sim`; the MuJoCo rig twin implements this protocol elsewhere and
+is plugged in by the CLI.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+
+class ShaftState(NamedTuple):
+    position: float  # ticks
+    velocity: float  # ticks/s
+    load: float  # fraction of stall torque, −1..1
+
+
+class ServoPlant(Protocol):
+    def add(self, key: int, position: float) -> None:
+        """Register a shaft (key is stable for the servo's lifetime, not its bus ID)."""
+
+    def advance(self, now: float) -> None: ...
+
+    def command(self, key: int, goal: float | None) -> None:
+        """Goal in shaft ticks, or None for torque off (the shaft is free)."""
+
+    def configure(self, key: int, gain_per_s: float, max_velocity: float) -> None: ...
+
+    def read(self, key: int) -> ShaftState: ...
+
+
+@dataclass
+class _Shaft:
+    position: float
+    velocity: float = 0.0
+    goal: float | None = None
+    gain: float = 20.0  # 1/s
+    vmax: float = 1000.0  # ticks/s
+
+
+class KinematicServoPlant:
+    """Each shaft: velocity = clamp(gain·(goal − position), ±vmax), no external load.
+
+    A simplified position servo (the real X-series runs a PID on a DC motor): the time
+    constant is 1/gain, the speed limit the no-load speed or the Profile Velocity; load
+    is reported as gain·error against the speed limit, a proxy for the motor effort.
+    Torque off leaves the shaft where it is (no gravity on a bench servo).
+    """
+
+    STEP = 0.001  # s, integration step
+
+    def __init__(self, start_time: float):
+        self.time = start_time
+        self.shafts: dict[int, _Shaft] = {}
+
+    def add(self, key: int, position: float) -> None:
+        self.shafts[key] = _Shaft(position)
+
+    def configure(self, key: int, gain_per_s: float, max_velocity: float) -> None:
+        s = self.shafts[key]
+        s.gain, s.vmax = gain_per_s, max_velocity
+
+    def command(self, key: int, goal: float | None) -> None:
+        self.shafts[key].goal = goal
+
+    def advance(self, now: float) -> None:
+        dt_total = now - self.time
+        if dt_total <= 0:
+            return
+        self.time = now
+        steps = max(1, min(1000, math.ceil(dt_total / self.STEP)))
+        dt = dt_total / steps
+        for s in self.shafts.values():
+            if s.goal is None:
+                s.velocity = 0.0
+                continue
+            for _ in range(steps):
+                v = max(-s.vmax, min(s.vmax, s.gain * (s.goal - s.position)))
+                # Exact for the linear part: do not overshoot the goal within one step.
+                if abs(v * dt) > abs(s.goal - s.position):
+                    v = (s.goal - s.position) / dt
+                s.position += v * dt
+                s.velocity = v
+
+    def read(self, key: int) -> ShaftState:
+        s = self.shafts[key]
+        load = 0.0
+        if s.goal is not None and s.vmax > 0:
+            load = max(-1.0, min(1.0, s.gain * (s.goal - s.position) / s.vmax))
+        return ShaftState(s.position, s.velocity, load)

@@ -1,0 +1,244 @@
+"""One virtual X-series servo: its control table and the rules the real firmware applies.
+
+- EEPROM items are writable only with Torque Enable = 0 (else Access Error); read-only
+  items are refused (Access Error); values outside an item's range are refused (Data
+  Range Error); a write that covers only part of an item is refused (Data Length Error).
+  A refused write changes nothing.
+- Present Position = Homing Offset + shaft (normal) or 4096 − shaft (Drive Mode bit 0,
+  reverse), so 2048 stays 2048; Goal Position maps back the same way, clamped to the
+  Min/Max Position Limit in position mode.
+- Hardware errors set Hardware Error Status and the Alert bit of every status packet;
+  those in Shutdown cut the torque, and only Reboot clears them.
+- Bus Watchdog (unit 20 ms): when no packet for this servo arrives in time, the servo
+  stops where it is, Bus Watchdog reads 0xFF and goal writes are refused (Data Range
+  Error) until the host writes 0 to it.
+"""
+
+from __future__ import annotations
+
+from controller.errors import ConfigError
+from hw import protocol as p
+from hw.control_table import (
+    BUS_WATCHDOG_UNIT_S,
+    CENTER_TICK,
+    EXTENDED_POSITION_MODE,
+    POSITION_MODE,
+    TICKS_PER_TURN,
+    VELOCITY_UNIT_RPM,
+    ServoModel,
+)
+from hw.virtual.plant import ServoPlant
+
+GOALS = ("goal_position", "goal_velocity", "goal_pwm", "goal_current")
+WATCHDOG_TRIPPED = 0xFF
+
+
+class VirtualServo:
+    def __init__(self, key: int, dxl_id: int, model: ServoModel, plant: ServoPlant,
+                 shaft_ticks: float = CENTER_TICK):
+        self.key, self.model, self.plant = key, model, plant
+        self.mem = bytearray(model.table_size)
+        self.registered: tuple[int, bytes] | None = None
+        self.last_contact: float | None = None
+        self.temperature = 30.0
+        self.voltage = 12.0
+        plant.add(key, shaft_ticks)
+        self._defaults(keep_id=None)
+        self.set("id", dxl_id)
+
+    # -- raw access -------------------------------------------------------------------
+    def get(self, name: str) -> int:
+        it = self.model.items[name]
+        return int.from_bytes(self.mem[it.address:it.address + it.size], "little",
+                              signed=it.signed)
+
+    def set(self, name: str, value: int) -> None:
+        it = self.model.items[name]
+        self.mem[it.address:it.address + it.size] = int(value).to_bytes(
+            it.size, "little", signed=it.signed)
+
+    @property
+    def dxl_id(self) -> int:
+        return self.get("id")
+
+    @property
+    def torque_on(self) -> bool:
+        return self.get("torque_enable") == 1
+
+    def _defaults(self, keep_id: int | None, keep_baud: int | None = None,
+                  ram_only: bool = False) -> None:
+        for name, it in self.model.items.items():
+            if ram_only and it.eeprom:
+                continue
+            self.set(name, it.default)
+        self.set("model_number", self.model.model_number)
+        if keep_id is not None:
+            self.set("id", keep_id)
+        if keep_baud is not None:
+            self.set("baud_rate", keep_baud)
+        self.plant.command(self.key, None)
+        self._configure_plant()
+        self.refresh()
+
+    # -- status byte ------------------------------------------------------------------
+    def status_error(self, error: int = 0) -> int:
+        return error | (p.ALERT if self.get("hardware_error_status") else 0)
+
+    # -- position mapping ---------------------------------------------------------------
+    def _reverse(self) -> bool:
+        return bool(self.get("drive_mode") & 1)
+
+    def logical_from_shaft(self, shaft: float) -> float:
+        s = (TICKS_PER_TURN - shaft) if self._reverse() else shaft
+        return s + self.get("homing_offset")
+
+    def shaft_from_logical(self, logical: float) -> float:
+        s = logical - self.get("homing_offset")
+        return (TICKS_PER_TURN - s) if self._reverse() else s
+
+    def _configure_plant(self) -> None:
+        rpm = self.model.no_load_rpm
+        profile = self.get("profile_velocity")
+        if profile:
+            rpm = min(rpm, profile * VELOCITY_UNIT_RPM)
+        gain = 4.0 * self.get("position_p_gain") / 128.0  # 640 → 20 /s, a 50 ms response
+        self.plant.configure(self.key, max(gain, 1e-3), rpm / 60.0 * TICKS_PER_TURN)
+
+    # -- time ---------------------------------------------------------------------------
+    def refresh(self) -> None:
+        """Copy the plant's shaft into the Present items (the plant is advanced already)."""
+        shaft = self.plant.read(self.key)
+        logical = self.logical_from_shaft(shaft.position)
+        if self.get("operating_mode") != EXTENDED_POSITION_MODE:
+            logical = (logical - self.get("homing_offset")) % TICKS_PER_TURN \
+                + self.get("homing_offset")
+        sign = -1.0 if self._reverse() else 1.0
+        self.set("present_position", round(logical))
+        rpm = sign * shaft.velocity * 60.0 / TICKS_PER_TURN
+        self.set("present_velocity", round(rpm / VELOCITY_UNIT_RPM))
+        load_item = self.model.items[self.model.load_item]
+        self.set(self.model.load_item, round(sign * shaft.load * load_item.high))
+        moving = abs(self.get("present_velocity")) > self.get("moving_threshold")
+        self.set("moving", 1 if moving else 0)
+        self.set("present_temperature", round(self.temperature))
+        self.set("present_input_voltage", round(self.voltage * 10))
+
+    def check_watchdog(self, now: float) -> None:
+        limit = self.get("bus_watchdog")
+        if limit in (0, WATCHDOG_TRIPPED) or self.last_contact is None:
+            return
+        if now - self.last_contact > limit * BUS_WATCHDOG_UNIT_S:
+            self.set("bus_watchdog", WATCHDOG_TRIPPED)
+            if self.torque_on:  # stop where it is; torque stays on, as on the real servo
+                shaft = self.plant.read(self.key).position
+                self.plant.command(self.key, shaft)
+                self.set("goal_position", round(self.logical_from_shaft(shaft)))
+
+    def trip(self, bit: int) -> None:
+        """Raise a hardware error; a shutdown error cuts the torque."""
+        self.set("hardware_error_status", self.get("hardware_error_status") | (1 << bit))
+        if self.get("shutdown") & (1 << bit):
+            self.set("torque_enable", 0)
+            self.plant.command(self.key, None)
+
+    # -- instructions -------------------------------------------------------------------
+    def read(self, address: int, length: int) -> tuple[int, bytes]:
+        if length < 1 or address < 0 or address + length > len(self.mem):
+            return self.status_error(p.ERR_DATA_RANGE), b""
+        return self.status_error(), bytes(self.mem[address:address + length])
+
+    def write(self, address: int, data: bytes) -> int:
+        """Apply a write atomically; returns the status error byte."""
+        if not data or address < 0 or address + len(data) > len(self.mem):
+            return self.status_error(p.ERR_DATA_RANGE)
+        touched = []
+        for name, it in self.model.items.items():
+            lo, hi = it.address, it.address + it.size
+            if hi <= address or lo >= address + len(data):
+                continue
+            if lo < address or hi > address + len(data):
+                return self.status_error(p.ERR_DATA_LENGTH)
+            value = int.from_bytes(data[lo - address:hi - address], "little", signed=it.signed)
+            touched.append((name, it, value))
+        changes = {}
+        for name, it, value in touched:
+            error = self._check(name, it, value, touched)
+            if error:
+                return self.status_error(error)
+            changes[name] = value
+        for name, value in changes.items():
+            self._apply(name, value)
+        return self.status_error()
+
+    def _check(self, name: str, it, value: int, touched) -> int:
+        if not it.writable:
+            return p.ERR_ACCESS
+        if it.eeprom and self.torque_on:
+            return p.ERR_ACCESS
+        if not it.low <= value <= it.high:
+            return p.ERR_DATA_RANGE
+        if name == "operating_mode" and value not in self.model.operating_modes:
+            return p.ERR_DATA_RANGE
+        if name in GOALS and self.get("bus_watchdog") == WATCHDOG_TRIPPED:
+            return p.ERR_DATA_RANGE
+        if name == "goal_velocity" and abs(value) > self.get("velocity_limit"):
+            return p.ERR_DATA_RANGE
+        if name == "torque_enable" and value == 1 and self.get("hardware_error_status"):
+            return p.ERR_RESULT_FAIL
+        if name == "min_position_limit":
+            hi = dict((n, v) for n, _, v in touched).get("max_position_limit",
+                                                          self.get("max_position_limit"))
+            if value > hi:
+                return p.ERR_DATA_RANGE
+        return 0
+
+    def _apply(self, name: str, value: int) -> None:
+        if name == "goal_position":
+            mode = self.get("operating_mode")
+            if mode == POSITION_MODE:
+                value = max(self.get("min_position_limit"),
+                            min(self.get("max_position_limit"), value))
+            self.set(name, value)
+            if self.torque_on and mode in (POSITION_MODE, EXTENDED_POSITION_MODE):
+                self.plant.command(self.key, self.shaft_from_logical(value))
+            return
+        self.set(name, value)
+        if name == "torque_enable":
+            if value:  # hold where it is: the goal becomes the present position
+                shaft = self.plant.read(self.key).position
+                self.set("goal_position", round(self.logical_from_shaft(shaft)))
+                self.plant.command(self.key, shaft)
+            else:
+                self.plant.command(self.key, None)
+        elif name in ("position_p_gain", "profile_velocity"):
+            self._configure_plant()
+
+    def reboot(self) -> None:
+        """RAM back to defaults (torque off, errors cleared); EEPROM kept."""
+        self._defaults(keep_id=self.dxl_id, ram_only=True)
+        self.registered = None
+        self.last_contact = None
+
+    def factory_reset(self, option: int) -> int:
+        if self.torque_on:
+            return self.status_error(p.ERR_ACCESS)
+        if option == 0xFF:
+            self._defaults(keep_id=None)
+        elif option == 0x01:
+            self._defaults(keep_id=self.dxl_id)
+        elif option == 0x02:
+            self._defaults(keep_id=self.dxl_id, keep_baud=self.get("baud_rate"))
+        else:
+            return self.status_error(p.ERR_DATA_RANGE)
+        self.registered = None
+        return 0
+
+
+def parse_ids(text: str) -> list[int]:
+    try:
+        ids = [int(x) for x in text.replace("+", ",").split(",") if x.strip()]
+    except ValueError:
+        raise ConfigError(f"IDs must be whole numbers separated by commas, got {text!r}") from None
+    if not ids or any(not 0 <= i <= 252 for i in ids) or len(set(ids)) != len(ids):
+        raise ConfigError(f"IDs must be distinct numbers from 0 to 252, got {text!r}")
+    return ids

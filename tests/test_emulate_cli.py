@@ -1,0 +1,67 @@
+"""`trex emulate` as a user runs it: a real subprocess, the SDK on its pty."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+
+import dynamixel_sdk as sdk
+
+from calibration.record import Calibration
+
+
+def start(*argv: str) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen([sys.executable, "-m", "calibration.cli", "emulate", *argv],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    path = proc.stdout.readline().strip()  # blocks until the first line: the pty path
+    assert path.startswith("/dev/"), proc.stderr.read()
+    return proc, path
+
+
+def test_emulate_serves_until_interrupted():
+    proc, path = start("--servos", "3", "--servo-model", "xm430", "--ids", "4,5,6")
+    try:
+        port = sdk.PortHandler(path)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        ph = sdk.PacketHandler(2.0)
+        assert ph.ping(port, 5) == (1020, sdk.COMM_SUCCESS, 0)
+        assert ph.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
+        port.closePort()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and "served" in err and "Traceback" not in err
+
+
+def test_emulate_model_writes_a_matching_calibration(tmp_path):
+    out = tmp_path / "rig.json"
+    proc, path = start("--model", "tail", "--write-calibration", str(out))
+    try:
+        calib = Calibration.load(out)
+        assert calib.joint_names[0] == "left_hip" and len(calib.joints) == 6
+        port = sdk.PortHandler(path)
+        port.openPort()
+        port.setBaudRate(1_000_000)
+        ph = sdk.PacketHandler(2.0)
+        for j in calib.joints:
+            assert ph.ping(port, j.servo_id)[0] == 1060
+            pos = ph.read4ByteTxRx(port, j.servo_id, 132)[0]
+            assert pos == j.zero_ticks and j.min_ticks <= pos <= j.max_ticks
+        port.closePort()
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=30)
+    assert proc.returncode == 0
+    json.loads(out.read_text())
+
+
+def test_emulate_bad_input_is_one_line():
+    for argv, needle in ((["--servos", "0"], "--servos must be"),
+                         (["--faults", "boom", "--servos", "2"], "unknown fault"),
+                         ([], "say which servos"),
+                         (["--ids", "1,1"], "distinct")):
+        r = subprocess.run([sys.executable, "-m", "calibration.cli", "emulate", *argv],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr

@@ -1,0 +1,269 @@
+"""The virtual Dynamixel chain, driven by the real dynamixel-sdk over a pseudo-terminal."""
+
+from __future__ import annotations
+
+import time
+
+import dynamixel_sdk as sdk
+import pytest
+
+from hw import protocol as p
+from hw.control_table import XL430_W250, XM430_W350
+from hw.virtual.bus import VirtualBus
+from hw.virtual.chain import VirtualChain
+from hw.virtual.faults import FaultInjector, parse_faults
+
+ADDR = {name: it.address for name, it in XL430_W250.items.items()}
+
+
+@pytest.fixture
+def bus_factory():
+    opened = []
+
+    def make(n=3, faults="", model=XL430_W250, seed=0, **kw):
+        chain = VirtualChain({i: model for i in range(1, n + 1)},
+                             faults=FaultInjector(parse_faults(faults), seed))
+        for s in chain.servos:
+            s.set("return_delay_time", 0)
+        bus = VirtualBus(chain, **kw)
+        bus.start()
+        port = sdk.PortHandler(bus.path)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        opened.append((bus, port))
+        return chain, port, sdk.PacketHandler(2.0)
+
+    yield make
+    for bus, port in opened:
+        port.closePort()
+        bus.stop()
+
+
+def wait_until(predicate, timeout=3.0):
+    """Poll a condition on the servo state, bounded; never a bare sleep."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
+
+
+def test_codec_matches_reference_vectors():
+    assert p.encode(1, p.PING).hex(" ") == "ff ff fd 00 01 03 00 01 19 4e"
+    assert p.encode(1, p.READ, bytes([0x84, 0, 4, 0])).hex(" ") == \
+        "ff ff fd 00 01 07 00 02 84 00 04 00 1d 15"
+    assert p.encode_status(1, 0, (166).to_bytes(4, "little")).hex(" ") == \
+        "ff ff fd 00 01 08 00 55 00 a6 00 00 00 8c c0"
+    assert p.encode(0xFE, p.SYNC_READ, bytes([0x84, 0, 4, 0, 1, 2])).hex(" ") == \
+        "ff ff fd 00 fe 09 00 82 84 00 04 00 01 02 ce fa"
+
+
+def test_stuffing_round_trip_and_parser_resync():
+    pk = p.encode(3, p.WRITE, b"\x74\x00\xff\xff\xfd\x07")
+    assert b"\xff\xff\xfd\xfd" in pk
+    parser = p.PacketParser()
+    got = parser.feed(b"\x13\x37\xff" + pk[:5]) + parser.feed(pk[5:] + p.encode(4, p.PING))
+    assert [g[0] for g in got] == [p.Packet(3, p.WRITE, b"\x74\x00\xff\xff\xfd\x07"),
+                                   p.Packet(4, p.PING, b"")]
+    bad = bytearray(p.encode(1, p.PING))
+    bad[-1] ^= 1
+    assert parser.feed(bytes(bad))[0][0] is None
+
+
+def test_ping_broadcast_ping_and_models(bus_factory):
+    _, port, ph = bus_factory(3)
+    assert ph.ping(port, 2) == (1060, sdk.COMM_SUCCESS, 0)
+    assert ph.ping(port, 9)[1] == sdk.COMM_RX_TIMEOUT
+    found, result = ph.broadcastPing(port)
+    assert result == sdk.COMM_SUCCESS and sorted(found) == [1, 2, 3]
+    assert found[1][0] == 1060
+    _, port2, ph2 = bus_factory(1, model=XM430_W350)
+    assert ph2.ping(port2, 1)[0] == 1020
+
+
+def test_read_write_1_2_4_bytes(bus_factory):
+    _chain, port, ph = bus_factory(1)
+    assert ph.write1ByteTxRx(port, 1, ADDR["led"], 1) == (sdk.COMM_SUCCESS, 0)
+    assert ph.read1ByteTxRx(port, 1, ADDR["led"]) == (1, sdk.COMM_SUCCESS, 0)
+    assert ph.write2ByteTxRx(port, 1, ADDR["position_p_gain"], 900)[0] == sdk.COMM_SUCCESS
+    assert ph.read2ByteTxRx(port, 1, ADDR["position_p_gain"])[0] == 900
+    assert ph.write4ByteTxRx(port, 1, ADDR["profile_velocity"], 120)[0] == sdk.COMM_SUCCESS
+    assert ph.read4ByteTxRx(port, 1, ADDR["profile_velocity"])[0] == 120
+    assert ph.read2ByteTxRx(port, 1, ADDR["model_number"])[0] == 1060
+
+
+def test_goal_position_moves_present_position(bus_factory):
+    _chain, port, ph = bus_factory(1)
+    ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)
+    ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 2600)
+    assert wait_until(lambda: abs(ph.read4ByteTxRx(port, 1, ADDR["present_position"])[0]
+                                  - 2600) <= 2)
+    assert ph.read1ByteTxRx(port, 1, ADDR["moving"])[0] == 0
+
+
+def test_group_sync_and_bulk_read_write(bus_factory):
+    _chain, port, ph = bus_factory(3)
+    for i in (1, 2, 3):
+        ph.write1ByteTxRx(port, i, ADDR["torque_enable"], 1)
+    w = sdk.GroupSyncWrite(port, ph, ADDR["goal_position"], 4)
+    for i in (1, 2, 3):
+        w.addParam(i, (2048 + 100 * i).to_bytes(4, "little"))
+    assert w.txPacket() == sdk.COMM_SUCCESS
+    r = sdk.GroupSyncRead(port, ph, ADDR["present_load"], 10)  # load, velocity, position
+    for i in (1, 2, 3):
+        r.addParam(i)
+
+    def positions():
+        assert r.txRxPacket() == sdk.COMM_SUCCESS
+        return [r.getData(i, ADDR["present_position"], 4) for i in (1, 2, 3)]
+
+    assert wait_until(lambda: positions() == [2148, 2248, 2348])
+    assert r.fastSyncRead() == sdk.COMM_SUCCESS
+    assert r.getData(3, ADDR["present_position"], 4) == 2348
+    bw = sdk.GroupBulkWrite(port, ph)
+    bw.addParam(1, ADDR["led"], 1, [1])
+    bw.addParam(2, ADDR["goal_position"], 4, list((2000).to_bytes(4, "little")))
+    assert bw.txPacket() == sdk.COMM_SUCCESS
+    br = sdk.GroupBulkRead(port, ph)
+    br.addParam(1, ADDR["led"], 1)
+    br.addParam(2, ADDR["goal_position"], 4)
+    assert br.txRxPacket() == sdk.COMM_SUCCESS
+    assert br.getData(1, ADDR["led"], 1) == 1 and br.getData(2, ADDR["goal_position"], 4) == 2000
+    assert br.fastBulkRead() == sdk.COMM_SUCCESS
+    assert br.getData(2, ADDR["goal_position"], 4) == 2000
+
+
+def test_reg_write_and_action(bus_factory):
+    _chain, port, ph = bus_factory(2)
+    assert ph.regWriteTxRx(port, 1, ADDR["led"], 1, [1])[0] == sdk.COMM_SUCCESS
+    assert ph.read1ByteTxRx(port, 1, ADDR["registered_instruction"])[0] == 1
+    assert ph.read1ByteTxRx(port, 1, ADDR["led"])[0] == 0
+    ph.action(port, sdk.BROADCAST_ID)
+    assert wait_until(lambda: ph.read1ByteTxRx(port, 1, ADDR["led"])[0] == 1)
+
+
+def test_eeprom_readonly_range_and_length_rules(bus_factory):
+    _chain, port, ph = bus_factory(1)
+    assert ph.write1ByteTxRx(port, 1, ADDR["operating_mode"], 4)[1] == 0  # torque off: ok
+    assert ph.write1ByteTxRx(port, 1, ADDR["operating_mode"], 2)[1] == p.ERR_DATA_RANGE
+    ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)
+    assert ph.write1ByteTxRx(port, 1, ADDR["operating_mode"], 3)[1] == p.ERR_ACCESS
+    assert ph.write2ByteTxRx(port, 1, ADDR["present_position"], 5)[1] == p.ERR_DATA_LENGTH
+    assert ph.write4ByteTxRx(port, 1, ADDR["present_position"], 5)[1] == p.ERR_ACCESS
+    assert ph.write1ByteTxRx(port, 1, ADDR["led"], 7)[1] == p.ERR_DATA_RANGE
+    assert ph.read1ByteTxRx(port, 1, ADDR["operating_mode"])[0] == 4  # refused: unchanged
+
+
+def test_return_delay_and_status_return_level(bus_factory):
+    _chain, port, ph = bus_factory(1)
+    ph.write1ByteTxRx(port, 1, ADDR["status_return_level"], 0)
+    assert ph.read1ByteTxRx(port, 1, ADDR["led"])[1] == sdk.COMM_RX_TIMEOUT  # no reply
+    assert ph.ping(port, 1)[1] == sdk.COMM_SUCCESS  # ping still answered
+    ph.write1ByteTxOnly(port, 1, ADDR["status_return_level"], 1)  # level 0: no reply
+    assert ph.read1ByteTxRx(port, 1, ADDR["status_return_level"])[0] == 1
+    assert ph.write1ByteTxRx(port, 1, ADDR["led"], 1)[0] == sdk.COMM_RX_TIMEOUT
+    ph.write1ByteTxOnly(port, 1, ADDR["status_return_level"], 2)  # level 1: no reply
+    ph.write1ByteTxRx(port, 1, ADDR["return_delay_time"], 250)  # 500 µs
+    t = time.perf_counter()
+    ph.ping(port, 1)
+    assert time.perf_counter() - t >= 0.0005
+
+
+def test_homing_offset_drive_mode_and_position_limits(bus_factory):
+    chain, port, ph = bus_factory(1)
+    ph.write4ByteTxRx(port, 1, ADDR["homing_offset"], 100)
+    assert wait_until(lambda: ph.read4ByteTxRx(port, 1, ADDR["present_position"])[0] == 2148)
+    ph.write1ByteTxRx(port, 1, ADDR["drive_mode"], 1)  # reverse: 2048 stays 2048 (+ offset)
+    assert ph.read4ByteTxRx(port, 1, ADDR["present_position"])[0] == 2148
+    ph.write4ByteTxRx(port, 1, ADDR["homing_offset"], 0)
+    ph.write4ByteTxRx(port, 1, ADDR["max_position_limit"], 2500)
+    ph.write4ByteTxRx(port, 1, ADDR["min_position_limit"], 1500)
+    ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)
+    ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3500)
+    assert ph.read4ByteTxRx(port, 1, ADDR["goal_position"])[0] == 2500  # clamped
+    assert wait_until(lambda: ph.read4ByteTxRx(port, 1, ADDR["present_position"])[0] == 2500)
+    shaft = chain.servos[0].plant.read(0).position  # reverse mode: the shaft went the other way
+    assert shaft == pytest.approx(4096 - 2500, abs=1)
+
+
+def test_hardware_error_alert_torque_cut_and_reboot(bus_factory):
+    _chain, port, ph = bus_factory(1, faults="overload=3@1")
+    ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)
+    ph.ping(port, 1)
+    ph.read1ByteTxRx(port, 1, ADDR["torque_enable"])  # the 4th packet trips the error
+    value, _result, error = ph.read1ByteTxRx(port, 1, ADDR["hardware_error_status"])
+    assert error & sdk.ERRBIT_ALERT and value & (1 << 5)
+    assert ph.read1ByteTxRx(port, 1, ADDR["torque_enable"])[0] == 0
+    assert ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)[1] & 0x7F == p.ERR_RESULT_FAIL
+    assert ph.reboot(port, 1)[0] == sdk.COMM_SUCCESS
+    value, _, error = ph.read1ByteTxRx(port, 1, ADDR["hardware_error_status"])
+    assert value == 0 and not error & sdk.ERRBIT_ALERT
+
+
+def test_reboot_restores_ram_and_factory_reset(bus_factory):
+    _chain, port, ph = bus_factory(2)
+    ph.write1ByteTxRx(port, 2, ADDR["led"], 1)
+    ph.write4ByteTxRx(port, 2, ADDR["homing_offset"], 77)
+    ph.reboot(port, 2)
+    assert ph.read1ByteTxRx(port, 2, ADDR["led"])[0] == 0
+    assert ph.read4ByteTxRx(port, 2, ADDR["homing_offset"])[0] == 77  # EEPROM kept
+    assert ph.factoryReset(port, 2, 0x02)[0] == sdk.COMM_SUCCESS
+    assert ph.read4ByteTxRx(port, 2, ADDR["homing_offset"])[0] == 0
+    assert ph.ping(port, 2)[1] == sdk.COMM_SUCCESS  # ID kept with option 0x02
+    ph.factoryReset(port, 2, 0xFF)
+    assert ph.ping(port, 2)[1] == sdk.COMM_RX_TIMEOUT  # now ID 1 (a duplicate!)
+
+
+def test_bus_watchdog_stops_a_servo_whose_host_goes_quiet(bus_factory):
+    chain, port, ph = bus_factory(1)
+    ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)
+    ph.write1ByteTxRx(port, 1, ADDR["bus_watchdog"], 5)  # 100 ms
+    ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3800)
+    servo = chain.servos[0]
+    assert wait_until(lambda: servo.get("bus_watchdog") == 0xFF, timeout=2.0)
+    stopped = servo.plant.read(0).position
+    assert 2048 < stopped < 3790  # stopped on its way
+    assert ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3000)[1] == p.ERR_DATA_RANGE
+    ph.write1ByteTxRx(port, 1, ADDR["bus_watchdog"], 0)
+    assert ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3000)[1] == 0
+
+
+@pytest.mark.parametrize("faults, expected", [
+    ("drop@1", sdk.COMM_RX_TIMEOUT),
+    ("crc@1", sdk.COMM_RX_CORRUPT),
+    ("delay=80@1", sdk.COMM_RX_TIMEOUT),  # the SDK waits ~34 ms
+    ("silent@1", sdk.COMM_RX_TIMEOUT),
+])
+def test_each_fault_as_the_sdk_reports_it(bus_factory, faults, expected):
+    _, port, ph = bus_factory(2, faults=faults)
+    assert ph.read4ByteTxRx(port, 1, ADDR["present_position"])[1] == expected
+    assert ph.read4ByteTxRx(port, 2, ADDR["present_position"])[1] == sdk.COMM_SUCCESS
+
+
+def test_garbage_on_the_line_is_skipped_by_the_sdk(bus_factory):
+    _, port, ph = bus_factory(1, faults="garbage=20@1")
+    value, result, _ = ph.read4ByteTxRx(port, 1, ADDR["present_position"])
+    assert result == sdk.COMM_SUCCESS and value == 2048
+
+
+@pytest.mark.parametrize("kind, bit", [("overheating", 2), ("voltage", 0)])
+def test_hardware_error_kinds(bus_factory, kind, bit):
+    _, port, ph = bus_factory(1, faults=f"{kind}@1")
+    value, _, error = ph.read1ByteTxRx(port, 1, ADDR["hardware_error_status"])
+    assert value == 1 << bit and error & sdk.ERRBIT_ALERT
+
+
+def test_fault_rate_is_honoured():
+    inj = FaultInjector(parse_faults("drop:0.25@1"), seed=3)
+    drops = sum(inj.reply_fault(1) is not None for _ in range(4000))
+    assert drops / 4000 == pytest.approx(0.25, abs=0.03)
+    assert inj.reply_fault(2) is None
+
+
+def test_bad_fault_spec_is_one_clear_error():
+    from controller.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown fault 'melt'"):
+        parse_faults("melt@1")
+    with pytest.raises(ConfigError, match="KIND"):
+        parse_faults("drop:often")
