@@ -23,6 +23,10 @@ class JointConverter:
 
     def __init__(self, calibration: Calibration, extended: bool = False):
         j = calibration.joints
+        self.calibration = calibration
+        self.joint_names = calibration.joint_names
+        self.servo_ids = calibration.servo_ids
+        self.homing_offsets = tuple(x.homing_offset for x in j)
         self.zero = np.array([x.zero_ticks for x in j], dtype=float)
         self.direction = np.array([x.direction for x in j], dtype=float)
         self.min_ticks = np.array([x.min_ticks for x in j], dtype=float)

@@ -32,6 +32,7 @@ class JointCalibration:
     direction: int
     min_ticks: int
     max_ticks: int
+    homing_offset: int = 0  # written to the servo's EEPROM by the driver
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,12 @@ def _joint(j: object, field: str, bad) -> JointCalibration:
     if j["min_ticks"] >= j["max_ticks"]:
         raise bad(f"{field}.min_ticks", f"min {j['min_ticks']} must be below max "
                                         f"{j['max_ticks']}")
-    return JointCalibration(**{k: j[k] for k in keys})
+    offset = j.get("homing_offset", 0)
+    if isinstance(offset, bool) or not isinstance(offset, int) or \
+            not -1_044_479 <= offset <= 1_044_479:
+        raise bad(f"{field}.homing_offset", f"must be a whole number within ±1044479, got "
+                                            f"{offset!r}")
+    return JointCalibration(**{k: j[k] for k in keys}, homing_offset=offset)
 
 
 def calibration_for_model(model: str, servo_model: str = "xl430",

@@ -1,0 +1,148 @@
+"""A Dynamixel bus over dynamixel-sdk: open, ping, read and write items, with clear errors.
+
+Every failure a user can fix becomes a `BusError` whose message says what went wrong,
+where, and the usual causes, instead of an SDK result code.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+
+import dynamixel_sdk as sdk
+
+from controller.errors import TrexError
+from hw.control_table import BY_NUMBER, ServoModel
+
+NO_REPLY_CAUSES = ("usual causes: wrong baud rate (X-series ship at 57600; check --baud), "
+                   "no power on the servo bus, a USB latency timer of 16 ms "
+                   "(set /sys/bus/usb-serial/devices/ttyUSB*/latency_timer to 1), Return "
+                   "Delay Time left at 250, or a loose cable")
+HW_ERROR_NAMES = {0: "input voltage", 2: "overheating", 3: "motor encoder",
+                  4: "electrical shock", 5: "overload"}
+
+
+class BusError(TrexError):
+    """The bus or a servo did not do what was asked."""
+
+
+def result_kind(result: int) -> str:
+    return {sdk.COMM_RX_TIMEOUT: "timeout", sdk.COMM_RX_CORRUPT: "corrupt",
+            sdk.COMM_TX_FAIL: "tx_fail", sdk.COMM_TX_ERROR: "tx_error",
+            sdk.COMM_PORT_BUSY: "port_busy", sdk.COMM_RX_FAIL: "rx_fail"}.get(result,
+                                                                                f"code_{result}")
+
+
+def describe_hw_error(bits: int) -> str:
+    names = [name for bit, name in HW_ERROR_NAMES.items() if bits & (1 << bit)]
+    return ", ".join(names) or f"status 0x{bits:02x}"
+
+
+class DynamixelBus:
+    def __init__(self, port: str, baud: int = 1_000_000, retries: int = 2):
+        self.port_name, self.baud, self.retries = port, int(baud), int(retries)
+        self.port: sdk.PortHandler | None = None
+        self.ph = sdk.PacketHandler(2.0)
+        self.errors: Counter[str] = Counter()
+
+    def open(self) -> None:
+        if not os.path.exists(self.port_name):
+            raise BusError(f"port {self.port_name} does not exist; find your U2D2/USB adapter "
+                           f"with 'ls /dev/serial/by-id' (or start 'trex emulate')")
+        port = sdk.PortHandler(self.port_name)
+        try:
+            opened = port.openPort()
+        except Exception as e:  # pyserial raises SerialException/OSError subclasses
+            raise BusError(f"cannot open {self.port_name}: {e}") from None
+        if not opened or not port.setBaudRate(self.baud):
+            raise BusError(f"cannot open {self.port_name} at {self.baud} baud "
+                           f"(permission? add yourself to the dialout group)")
+        self.port = port
+
+    def close(self) -> None:
+        if self.port is not None:
+            self.port.closePort()
+            self.port = None
+
+    def reset_input(self) -> None:
+        """Drop stale bytes (a late reply) so the next read parses only fresh replies."""
+        ser = getattr(self.port, "ser", None)
+        if ser is not None:
+            ser.reset_input_buffer()
+
+    # -- discovery ----------------------------------------------------------------------
+    def ping_all(self, ids: list[int]) -> dict[int, ServoModel]:
+        found, missing = {}, []
+        for dxl_id in ids:
+            for _ in range(self.retries + 1):
+                number, result, _ = self.ph.ping(self.port, dxl_id)
+                if result == sdk.COMM_SUCCESS:
+                    break
+                self.errors[result_kind(result)] += 1
+            if result != sdk.COMM_SUCCESS:
+                missing.append(dxl_id)
+                continue
+            model = BY_NUMBER.get(number)
+            if model is None:
+                raise BusError(f"servo {dxl_id} on {self.port_name} is model number {number}, "
+                               f"not an XL430-W250 (1060) or XM430-W350 (1020)")
+            found[dxl_id] = model
+        if missing:
+            raise BusError(f"no reply from servo ID(s) {missing} on {self.port_name} at "
+                           f"{self.baud} baud ({len(found)} of {len(ids)} answered); "
+                           f"{NO_REPLY_CAUSES}")
+        return found
+
+    # -- items --------------------------------------------------------------------------
+    def write(self, dxl_id: int, model: ServoModel, item: str, value: int) -> None:
+        it = model.items[item]
+        data = int(value).to_bytes(it.size, "little", signed=it.signed)
+        last = None
+        for _ in range(self.retries + 1):
+            self.reset_input()
+            result, error = self.ph.writeTxRx(self.port, dxl_id, it.address, it.size, list(data))
+            if result == sdk.COMM_SUCCESS and not error & 0x7F:
+                return
+            last = (result, error)
+            self.errors[result_kind(result) if result else "error_byte"] += 1
+        result, error = last
+        if result != sdk.COMM_SUCCESS:
+            raise BusError(f"writing {item} = {value} to servo {dxl_id}: "
+                           f"{self.ph.getTxRxResult(result)}; {NO_REPLY_CAUSES}")
+        raise BusError(f"servo {dxl_id} refused {item} = {value}: "
+                       f"{self.ph.getRxPacketError(error)}")
+
+    def read(self, dxl_id: int, model: ServoModel, item: str) -> int:
+        it = model.items[item]
+        last = None
+        for _ in range(self.retries + 1):
+            self.reset_input()
+            data, result, error = self.ph.readTxRx(self.port, dxl_id, it.address, it.size)
+            if result == sdk.COMM_SUCCESS:
+                return int.from_bytes(bytes(data), "little", signed=it.signed)
+            last = result
+            self.errors[result_kind(result)] += 1
+        raise BusError(f"reading {item} from servo {dxl_id}: {self.ph.getTxRxResult(last)}; "
+                       f"{NO_REPLY_CAUSES}")
+
+
+class ErrorKeepingSyncRead(sdk.GroupSyncRead):
+    """GroupSyncRead that keeps each servo's status error byte (the SDK drops it)."""
+
+    def __init__(self, port, ph, start_address: int, data_length: int):
+        super().__init__(port, ph, start_address, data_length)
+        self.errors: dict[int, int] = {}
+        self.failed_id: int | None = None
+
+    def rxPacket(self):
+        self.last_result = False
+        self.failed_id = None
+        result = sdk.COMM_RX_FAIL
+        for dxl_id in self.data_dict:
+            self.data_dict[dxl_id], result, self.errors[dxl_id] = self.ph.readRx(
+                self.port, dxl_id, self.data_length)
+            if result != sdk.COMM_SUCCESS:
+                self.failed_id = dxl_id
+                return result
+        self.last_result = True
+        return result

@@ -1,0 +1,228 @@
+"""Dynamixel joint driver: the controller's `JointInterface` on a chain of X-series servos.
+
+Per tick exactly one Sync Read of one contiguous block (Present Load, Velocity,
+Position: addresses 126–135) and one Sync Write of Goal Position. Units convert through
+the calibration (any object with the `ServoCalibration` shape; `hw` does not import
+`calibration`). Safety, in order: every goal is slew-limited from the last one sent,
+then clamped to the calibrated limits (a clamp there is counted: it must stay 0 in a
+normal run); a Hardware Error / Alert bit or K consecutive failed cycles raise
+`SafeStop`; `close()` always ends with torque off (or hold, if asked) — and the Bus
+Watchdog, set at start, stops the servos by themselves if the host dies.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass
+from typing import Protocol
+
+import dynamixel_sdk as sdk
+import numpy as np
+
+from controller.errors import TrexError
+from controller.interfaces import JointLimits, JointState
+from hw.bus import BusError, DynamixelBus, ErrorKeepingSyncRead, describe_hw_error, result_kind
+from hw.control_table import POSITION_MODE, ServoModel
+
+BLOCK_START, BLOCK_LENGTH = 126, 10  # present load (2), velocity (4), position (4)
+
+
+class ServoCalibration(Protocol):
+    """What the driver needs from a calibration (calibration.convert.JointConverter)."""
+
+    joint_names: tuple[str, ...]
+    servo_ids: tuple[int, ...]
+    min_ticks: np.ndarray
+    max_ticks: np.ndarray
+    homing_offsets: tuple[int, ...]
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+
+    def rad_to_ticks(self, rad: np.ndarray) -> np.ndarray: ...
+
+    def ticks_to_rad(self, ticks: np.ndarray) -> np.ndarray: ...
+
+    def velocity_units_to_rad_s(self, units: np.ndarray) -> np.ndarray: ...
+
+
+class SafeStop(TrexError):
+    """The driver stopped the servos; the message names the servo and the reason."""
+
+
+@dataclass(frozen=True)
+class DriverOptions:
+    max_speed_rad_s: float = 3.0  # slew limit on goals
+    failed_cycles_to_stop: int = 5  # K
+    read_retries: int = 1  # extra Sync Read attempts within one tick
+    watchdog_ticks: int = 10  # Bus Watchdog, unit 20 ms: 200 ms without the host → stop
+    hold_on_exit: bool = False  # default torque off
+    dry_run: bool = False  # read and compute, never write a goal (torque stays off)
+
+
+class DynamixelJoints:
+    def __init__(self, bus: DynamixelBus, calibration: ServoCalibration, models: dict,
+                 options: DriverOptions = DriverOptions(), clock=time.monotonic):
+        self.bus, self.cal, self.options, self.clock = bus, calibration, options, clock
+        self.ids = list(calibration.servo_ids)
+        self.models: dict[int, ServoModel] = models
+        self._limits = JointLimits(np.asarray(calibration.lower_rad, float),
+                                   np.asarray(calibration.upper_rad, float))
+        self.bus_errors: Counter[str] = Counter()
+        self.goals_outside_limits = 0
+        self.max_temperature_c = float("nan")
+        self.min_voltage_v = float("nan")
+        self.final_torque = "off"
+        self._failed_cycles = 0
+        self._last_goal: np.ndarray | None = None
+        self._last_time: float | None = None
+        self._last_state: JointState | None = None
+        self._torque = False
+        self.unreachable: list[int] = []
+        self._reader = ErrorKeepingSyncRead(bus.port, bus.ph, BLOCK_START, BLOCK_LENGTH)
+        self._writer = sdk.GroupSyncWrite(bus.port, bus.ph, 116, 4)
+        for i in self.ids:
+            self._reader.addParam(i)
+            self._writer.addParam(i, [0, 0, 0, 0])
+
+    # -- JointInterface -------------------------------------------------------------------
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(self.cal.joint_names)
+
+    @property
+    def limits(self) -> JointLimits:
+        return self._limits
+
+    def configure(self) -> None:
+        """Torque off, then the EEPROM settings a control loop needs, from the calibration."""
+        for dxl_id in self.ids:
+            self.bus.write(dxl_id, self.models[dxl_id], "torque_enable", 0)
+        for k, dxl_id in enumerate(self.ids):
+            m = self.models[dxl_id]
+            for item, value in (("return_delay_time", 0), ("operating_mode", POSITION_MODE),
+                                ("homing_offset", self.cal.homing_offsets[k]),
+                                ("max_position_limit", int(self.cal.max_ticks[k])),
+                                ("min_position_limit", int(self.cal.min_ticks[k])),
+                                ("profile_velocity", 0), ("profile_acceleration", 0),
+                                ("status_return_level", 2)):
+                self.bus.write(dxl_id, m, item, value)
+        self.read()  # the present pose: the slew limit starts from here
+
+    def enable(self) -> None:
+        """Torque on (holding the present pose) and the Bus Watchdog armed."""
+        if self.options.dry_run:
+            return
+        for dxl_id in self.ids:
+            m = self.models[dxl_id]
+            self.bus.write(dxl_id, m, "bus_watchdog", 0)  # clears a tripped watchdog
+            self.bus.write(dxl_id, m, "torque_enable", 1)
+            self.bus.write(dxl_id, m, "bus_watchdog", self.options.watchdog_ticks)
+        self._torque = True
+        self.final_torque = "on"
+
+    def read(self) -> JointState:
+        for _ in range(self.options.read_retries + 1):
+            self.bus.reset_input()
+            result = self._reader.txRxPacket()
+            if result == sdk.COMM_SUCCESS:
+                self._failed_cycles = 0
+                self._check_alerts()
+                self._last_state = self._decode()
+                return self._last_state
+            self.bus_errors[result_kind(result)] += 1
+        self._failed_cycles += 1
+        if self._failed_cycles >= self.options.failed_cycles_to_stop:
+            who = self._reader.failed_id
+            raise SafeStop(f"safe stop: {self._failed_cycles} consecutive failed bus cycles, "
+                           f"last at servo {who} ({self._name(who)}): "
+                           f"{self.bus.ph.getTxRxResult(result)}")
+        if self._last_state is None:
+            raise SafeStop(f"safe stop: no reading from the servos at start "
+                           f"({self.bus.ph.getTxRxResult(result)})")
+        return self._last_state  # hold the last good reading for this tick
+
+    def command(self, targets_rad: np.ndarray) -> None:
+        now = self.clock()
+        target = np.asarray(targets_rad, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(target)):
+            raise SafeStop("safe stop: the controller produced a non-finite joint target")
+        last = self._last_goal if self._last_goal is not None else self._last_state.positions
+        dt = 1 / 60 if self._last_time is None else min(max(now - self._last_time, 1e-3), 0.1)
+        step = self.options.max_speed_rad_s * dt
+        goal = last + np.clip(target - last, -step, step)  # slew limit
+        ticks = self.cal.rad_to_ticks(goal)
+        clamped = np.clip(ticks, self.cal.min_ticks, self.cal.max_ticks)  # last line of defence
+        self.goals_outside_limits += int(np.count_nonzero(clamped != ticks))
+        self._last_goal = self.cal.ticks_to_rad(clamped)
+        self._last_time = now
+        if self.options.dry_run or not self._torque:
+            return
+        for k, dxl_id in enumerate(self.ids):
+            self._writer.changeParam(dxl_id, list(int(clamped[k]).to_bytes(4, "little",
+                                                                           signed=True)))
+        result = self._writer.txPacket()
+        if result != sdk.COMM_SUCCESS:
+            self.bus_errors[result_kind(result)] += 1
+
+    def close(self) -> None:
+        """Torque off (default) or hold. A servo that cannot be reached is left to its
+        Bus Watchdog, which stops it within `watchdog_ticks` × 20 ms."""
+        self.unreachable: list[int] = []
+        if not self.options.hold_on_exit or self.options.dry_run:
+            for dxl_id in self.ids:
+                try:
+                    self.bus.write(dxl_id, self.models[dxl_id], "torque_enable", 0)
+                except BusError:
+                    self.unreachable.append(dxl_id)
+            self.final_torque = "off"
+        else:
+            self.final_torque = "hold"
+        self._torque = False
+        if self.unreachable:
+            raise SafeStop(f"torque off did not reach servo(s) {self.unreachable}; their Bus "
+                           f"Watchdog stops them within "
+                           f"{self.options.watchdog_ticks * 20} ms")
+
+    # -- helpers --------------------------------------------------------------------------
+    def _name(self, dxl_id: int | None) -> str:
+        return self.cal.joint_names[self.ids.index(dxl_id)] if dxl_id in self.ids else "?"
+
+    def _check_alerts(self) -> None:
+        for dxl_id, error in self._reader.errors.items():
+            if error & sdk.ERRBIT_ALERT:
+                m = self.models[dxl_id]
+                try:
+                    bits = self.bus.read(dxl_id, m, "hardware_error_status")
+                    what = describe_hw_error(bits)
+                except BusError:
+                    what = "unreadable hardware error status"
+                raise SafeStop(f"safe stop: servo {dxl_id} ({self._name(dxl_id)}) reports a "
+                               f"hardware error: {what}")
+
+    def _decode(self) -> JointState:
+        r = self._reader
+        pos = np.array([r.getData(i, 132, 4) for i in self.ids], dtype=np.int64)
+        vel = np.array([r.getData(i, 128, 4) for i in self.ids], dtype=np.int64)
+        load = np.array([r.getData(i, 126, 2) for i in self.ids], dtype=np.int64)
+        pos = np.where(pos >= 2**31, pos - 2**32, pos)
+        vel = np.where(vel >= 2**31, vel - 2**32, vel)
+        load = np.where(load >= 2**15, load - 2**16, load)
+        effort = np.array([self.models[i].load_unit * v for i, v in zip(self.ids, load,
+                                                                          strict=True)])
+        return JointState(self.cal.ticks_to_rad(pos), self.cal.velocity_units_to_rad_s(vel),
+                          effort, self.clock())
+
+    def health(self) -> None:
+        """Temperature and voltage (read between runs; not in the 60 Hz path)."""
+        temps, volts = [], []
+        for dxl_id in self.ids:
+            m = self.models[dxl_id]
+            try:
+                temps.append(self.bus.read(dxl_id, m, "present_temperature"))
+                volts.append(self.bus.read(dxl_id, m, "present_input_voltage") / 10.0)
+            except BusError:
+                self.bus_errors["health_read"] += 1
+        if temps:
+            self.max_temperature_c = float(max(temps))
+            self.min_voltage_v = float(min(volts))

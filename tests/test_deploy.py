@@ -1,0 +1,178 @@
+"""`trex deploy` against the virtual chain only — never a real device."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from calibration.cli import main
+from calibration.record import calibration_for_model
+from controller import genome as genome_io
+from hw.control_table import MODELS
+from hw.virtual.bus import VirtualBus
+from hw.virtual.chain import VirtualChain
+from hw.virtual.faults import FaultInjector, parse_faults
+
+
+@pytest.fixture(scope="module")
+def genome_file(tmp_path_factory):
+    from tests.conftest import built
+
+    path = tmp_path_factory.mktemp("g") / "g.npz"
+    vec = np.random.default_rng(0).uniform(-2, 2, genome_io.N_GENES)
+    genome_io.save(path, vec, genome_io.GenomeMeta("tail", list(built("tail").joint_names)))
+    return path
+
+
+@pytest.fixture
+def rig(tmp_path):
+    """A virtual 6-servo rig matching calibration_for_model('tail'); yields a factory."""
+    buses = []
+
+    def make(faults: str = "", seed: int = 0):
+        calib = calibration_for_model("tail")
+        cal_path = tmp_path / "rig.json"
+        calib.save(cal_path)
+        chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints},
+                             faults=FaultInjector(parse_faults(faults), seed))
+        bus = VirtualBus(chain)
+        bus.start()
+        buses.append(bus)
+        return chain, bus.path, cal_path
+
+    yield make
+    for b in buses:
+        b.stop()
+
+
+def deploy(capsys, port, genome, calibration, *extra):
+    code = main(["deploy", "--port", port, "--genome", str(genome), "--calibration",
+                 str(calibration), "--json", *extra])
+    captured = capsys.readouterr()
+    return code, json.loads(captured.out.strip().splitlines()[-1]), captured.err
+
+
+def test_normal_run(rig, genome_file, capsys):
+    chain, port, cal = rig()
+    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "2")
+    assert code == 0 and rep["outcome"] == "completed"
+    assert rep["ticks"] >= 110 and rep["goals_outside_limits"] == 0
+    for key in ("overruns", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms",
+                "bus_errors", "max_temperature_c", "min_voltage_v"):
+        assert key in rep
+    assert rep["final_torque"] == "off"
+    assert all(s.get("torque_enable") == 0 for s in chain.servos)
+    assert all(s.get("return_delay_time") == 0 for s in chain.servos)
+    moved = [abs(s.get("present_position") - 2048) for s in chain.servos]
+    assert max(moved) > 100  # the legs ramped from straight towards the stance and walked
+
+
+def test_dry_run_never_writes_a_goal(rig, genome_file, capsys):
+    chain, port, cal = rig()
+    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "1", "--dry-run")
+    assert code == 0 and rep["dry_run"]
+    assert all(s.get("torque_enable") == 0 and s.get("present_position") == 2048
+               for s in chain.servos)
+
+
+def test_hold_keeps_torque(rig, genome_file, capsys):
+    chain, port, cal = rig()
+    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "0.5", "--hold")
+    assert rep["final_torque"] == "hold" and all(s.torque_on for s in chain.servos)
+
+
+@pytest.mark.parametrize("faults, counted", [("drop:0.05", True), ("crc:0.05", True),
+                                             ("delay=40:0.02", True), ("garbage:0.05", False)])
+def test_occasional_bus_faults_are_retried(rig, genome_file, capsys, faults, counted):
+    chain, port, cal = rig(faults, seed=1)
+    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "1.5")
+    assert code == 0 and rep["outcome"] == "completed", rep
+    # Lost or corrupt replies are retried and counted; garbage before a reply is skipped
+    # by the SDK's header search and costs nothing.
+    assert (sum(rep["bus_errors"].values()) > 0) == counted, rep["bus_errors"]
+    assert rep["goals_outside_limits"] == 0  # … and nothing went out of bounds
+    assert all(s.get("torque_enable") == 0 for s in chain.servos)
+
+
+@pytest.mark.parametrize("faults, needle", [
+    ("overload=120@3", "servo 3 (left_ankle) reports a hardware error: overload"),
+    ("overheating=120@5", "servo 5 (right_knee) reports a hardware error: overheating"),
+    ("voltage=120@1", "servo 1 (left_hip) reports a hardware error: input voltage"),
+    ("silent=120@2", "consecutive failed bus cycles, last at servo 2 (left_knee)"),
+])
+def test_hard_faults_make_a_safe_stop_with_torque_off(rig, genome_file, capsys, faults, needle):
+    chain, port, cal = rig(faults)
+    code, rep, err = deploy(capsys, port, genome_file, cal, "--duration", "4")
+    assert code == 3 and needle in rep["outcome"], rep["outcome"]
+    assert rep["goals_outside_limits"] == 0 and rep["ticks"] < 240
+    reachable = [s for s in chain.servos if s.dxl_id not in rep["unreachable_servos"]]
+    assert all(s.get("torque_enable") == 0 for s in reachable)
+    if "silent" in faults:
+        assert rep["unreachable_servos"] == [2]
+
+
+def test_a_killed_host_leaves_the_servos_stopped_by_their_watchdog(rig, genome_file):
+    chain, port, cal = rig()
+    proc = subprocess.Popen([sys.executable, "-m", "calibration.cli", "deploy", "--port", port,
+                             "--genome", str(genome_file), "--calibration", str(cal),
+                             "--duration", "60"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not all(s.torque_on for s in chain.servos):  # wait until it runs
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    time.sleep(0.3)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 5
+    while not all(s.get("bus_watchdog") == 0xFF for s in chain.servos):
+        assert time.monotonic() < deadline, [s.get("bus_watchdog") for s in chain.servos]
+        time.sleep(0.02)
+    before = [s.plant.read(s.key).position for s in chain.servos]
+    time.sleep(0.2)
+    after = [s.plant.read(s.key).position for s in chain.servos]
+    chain.tick()
+    np.testing.assert_allclose(after, before, atol=1.0)  # stopped where they were
+
+
+def test_missing_port_names_it_and_how_to_find_the_adapter(genome_file, tmp_path, capsys):
+    cal = tmp_path / "c.json"
+    calibration_for_model("tail").save(cal)
+    assert main(["deploy", "--port", "/dev/ttyUSB-nonexistent", "--genome", str(genome_file),
+                 "--calibration", str(cal)]) == 2
+    err = capsys.readouterr().err
+    assert "/dev/ttyUSB-nonexistent does not exist" in err and "ls /dev/serial/by-id" in err
+    assert err.count("\n") == 1
+
+
+def test_no_reply_lists_the_silent_ids_and_the_causes(tmp_path, genome_file, capsys):
+    calib = calibration_for_model("tail")
+    cal = tmp_path / "c.json"
+    calib.save(cal)
+    chain = VirtualChain({1: MODELS["xl430"], 2: MODELS["xl430"], 3: MODELS["xl430"]})
+    with VirtualBus(chain) as bus:
+        assert main(["deploy", "--port", bus.path, "--genome", str(genome_file),
+                     "--calibration", str(cal)]) == 2
+    err = capsys.readouterr().err
+    assert "no reply from servo ID(s) [4, 5, 6]" in err
+    for cause in ("baud", "power", "latency", "Return Delay Time"):
+        assert cause in err
+    assert all(s.get("torque_enable") == 0 for s in chain.servos)
+
+
+def test_genome_for_other_joints_is_refused_before_torque(rig, tmp_path, capsys):
+    chain, port, cal = rig()
+    other = tmp_path / "other.npz"
+    genome_io.save(other, np.zeros(genome_io.N_GENES),
+                   genome_io.GenomeMeta("tail", ["a", "b", "c", "d", "e", "f"]))
+    assert main(["deploy", "--port", port, "--genome", str(other), "--calibration",
+                 str(cal)]) == 2
+    assert "refusing before any torque is enabled" in capsys.readouterr().err
+    assert chain.packets_handled == 0 and not any(s.torque_on for s in chain.servos)
