@@ -36,7 +36,8 @@ class LoopStats:
         return {
             "ticks": self.ticks, "overruns": self.overruns,
             "missed_periods": self.missed_periods,
-            "lateness_p50_ms": pct(self.lateness_s, 50), "lateness_p99_ms": pct(self.lateness_s, 99),
+            "lateness_p50_ms": pct(self.lateness_s, 50),
+            "lateness_p99_ms": pct(self.lateness_s, 99),
             "lateness_max_ms": pct(self.lateness_s, 100),
             "compute_p50_ms": pct(self.compute_s, 50), "compute_p99_ms": pct(self.compute_s, 99),
             "compute_max_ms": pct(self.compute_s, 100),

@@ -117,7 +117,7 @@ class DynamixelBus:
         last = None
         for _ in range(self.retries + 1):
             self.reset_input()
-            data, result, error = self.ph.readTxRx(self.port, dxl_id, it.address, it.size)
+            data, result, _error = self.ph.readTxRx(self.port, dxl_id, it.address, it.size)
             if result == sdk.COMM_SUCCESS:
                 return int.from_bytes(bytes(data), "little", signed=it.signed)
             last = result

@@ -84,7 +84,7 @@ def test_dry_run_never_writes_a_goal(rig, genome_file, capsys):
 
 def test_hold_keeps_torque(rig, genome_file, capsys):
     chain, port, cal = rig()
-    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "0.5", "--hold")
+    _code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "0.5", "--hold")
     assert rep["final_torque"] == "hold" and all(s.torque_on for s in chain.servos)
 
 
@@ -109,7 +109,7 @@ def test_occasional_bus_faults_are_retried(rig, genome_file, capsys, faults, cou
 ])
 def test_hard_faults_make_a_safe_stop_with_torque_off(rig, genome_file, capsys, faults, needle):
     chain, port, cal = rig(faults)
-    code, rep, err = deploy(capsys, port, genome_file, cal, "--duration", "4")
+    code, rep, _err = deploy(capsys, port, genome_file, cal, "--duration", "4")
     assert code == 3 and needle in rep["outcome"], rep["outcome"]
     assert rep["goals_outside_limits"] == 0 and rep["ticks"] < 240
     reachable = [s for s in chain.servos if s.dxl_id not in rep["unreachable_servos"]]
