@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from controller.errors import TrexError
 
-COMMANDS = ("model", "view", "cpg", "evolve", "replay", "emulate", "deploy")
+COMMANDS = ("model", "view", "cpg", "evolve", "replay", "emulate", "deploy", "calibrate")
 EXIT_USAGE = 2
 
 
