@@ -180,14 +180,14 @@ def _add_leg(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, side: str, hip_x:
     body, pos = torso, hip_pos
     for (seg, length, radius, mass), joint in zip(segments, m.joints[:2], strict=True):
         body = body.add_body(name=f"{side}_{seg}", pos=pos)
-        _add_leg_joint(body, side, joint, k)
+        _add_leg_joint(body, side, joint, k, m.servo)
         # The capsule stops one radius short of the next joint so the shin's rounded
         # end never reaches the ground below the ankle (the foot carries the contact).
         _capsule(body, f"{side}_{seg}", (0, 0, 0), (0, 0, -k.length(length - radius)),
                  k.length(radius), k.mass(mass))
         pos = [0, 0, -k.length(length)]
     foot = body.add_body(name=f"{side}_foot", pos=pos)
-    _add_leg_joint(foot, side, m.joints[2], k)
+    _add_leg_joint(foot, side, m.joints[2], k, m.servo)
     foot.add_geom(
         name=f"{side}_foot",
         type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -202,14 +202,15 @@ def _add_leg(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, side: str, hip_x:
     )
 
 
-def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled) -> None:
+def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled, servo=None) -> None:
     body.add_joint(
         name=f"{side}_{joint.name}",
         type=mujoco.mjtJoint.mjJNT_HINGE,
         axis=[0, 1, 0],
         range=list(joint.range_rad),
-        armature=k.inertia(2.0),
-        damping=0.0,
+        armature=servo.armature if servo else k.inertia(2.0),
+        damping=servo.damping if servo else 0.0,
+        frictionloss=servo.frictionloss if servo else 0.0,
     )
 
 
@@ -218,10 +219,16 @@ def _add_actuators_and_sensors(spec: mujoco.MjSpec, m: Morphology, k: _Scaled) -
         for j in m.joints:
             name = f"{side}_{j.name}"
             act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            act.set_to_position(kp=k.torque(j.kp_nm_per_rad), kv=k.damping(j.damping_nms_per_rad))
+            if m.servo:  # a real servo's numbers, not the animal's scaled ones
+                act.set_to_position(kp=m.servo.kp)
+                limit = m.servo.force_limit
+            else:
+                act.set_to_position(kp=k.torque(j.kp_nm_per_rad),
+                                    kv=k.damping(j.damping_nms_per_rad))
+                limit = k.torque(j.torque_limit_nm)
             act.ctrlrange = list(j.range_rad)
             act.ctrllimited = 1
-            act.forcerange = [-k.torque(j.torque_limit_nm), k.torque(j.torque_limit_nm)]
+            act.forcerange = [-limit, limit]
             act.forcelimited = 1
     site = mujoco.mjtObj.mjOBJ_SITE
     for eye in EYE_SITES:

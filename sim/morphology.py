@@ -12,6 +12,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from sim.servo_actuator import XL430_W250, ServoActuator
+
 CONTROL_DT = 1.0 / 60.0
 """The control tick of the paper (one simulation step of Table 1)."""
 
@@ -81,6 +83,9 @@ class Morphology:
         LegJoint("ankle", (-1.4, 1.0), 8.0e4, 8.0e5, 5.0e4),
     )
     physics_substeps: int = 4  # physics steps per 1/60 s control tick
+    # The scaled rig: every leg joint driven by this servo model (unscaled numbers).
+    servo: ServoActuator | None = None
+    default_scale: float = 1.0
     ground_friction: float = 1.0
 
     def with_changes(self, **changes: object) -> Morphology:
@@ -124,4 +129,12 @@ FULL_BIPED = Morphology(
     foot_width=0.7,
     tail_stiffness_nm_per_rad=1.2e6,
     tail_damping_nms_per_rad=1.0e5,
+)
+
+RIG = TAIL_SUPPORT.with_changes(
+    name="rig",
+    description="the tail-support T. rex at 1:20, each leg joint an XL430-W250 servo",
+    servo=XL430_W250,
+    default_scale=1.0 / 20.0,
+    physics_substeps=10,  # 1/600 s: small bodies and stiff servos need the finer step
 )

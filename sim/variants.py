@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from controller.errors import ConfigError
 from sim.builder import BuiltModel, build_spec
-from sim.morphology import FULL_BIPED, TAIL_SUPPORT, Morphology
+from sim.morphology import FULL_BIPED, RIG, TAIL_SUPPORT, Morphology
 
-VARIANTS: dict[str, Morphology] = {"tail": TAIL_SUPPORT, "biped": FULL_BIPED}
+VARIANTS: dict[str, Morphology] = {"tail": TAIL_SUPPORT, "biped": FULL_BIPED, "rig": RIG}
 
 
 def morphology(name: str) -> Morphology:
@@ -17,6 +17,7 @@ def morphology(name: str) -> Morphology:
         raise ConfigError(f"unknown model {name!r}; choose one of: {choices}") from None
 
 
-def build_variant(name: str, scale: float = 1.0) -> BuiltModel:
-    """Build the named variant at `scale` (1.0 is the full-size animal)."""
-    return build_spec(morphology(name), scale=scale, name=name)
+def build_variant(name: str, scale: float | None = None) -> BuiltModel:
+    """Build the named variant at `scale` (default: the variant's own, 1.0 full size)."""
+    m = morphology(name)
+    return build_spec(m, scale=m.default_scale if scale is None else scale, name=name)

@@ -11,7 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 @functools.cache
-def built(name: str, scale: float = 1.0):
+def built(name: str, scale: float | None = None):
     from sim.variants import build_variant
 
     return build_variant(name, scale=scale)

@@ -14,7 +14,8 @@ from collections.abc import Sequence
 
 from controller.errors import TrexError
 
-COMMANDS = ("model", "view", "cpg", "evolve", "replay", "emulate", "deploy", "calibrate")
+COMMANDS = ("model", "view", "cpg", "evolve", "replay", "emulate", "deploy", "calibrate",
+            "parity")
 EXIT_USAGE = 2
 
 

@@ -77,10 +77,13 @@ def run(args: argparse.Namespace) -> int:
 
     chain, calib = build_chain(args)
     if args.plant == "twin":
+        from calibration.twin_plant import attach_twin
         from controller.errors import ConfigError
+        from sim.variants import build_variant
 
-        raise ConfigError("--plant twin (the MuJoCo rig twin) is not built yet; use the "
-                          "default servo plant")
+        if calib is None:
+            raise ConfigError("--plant twin needs --model rig (the twin to run)")
+        attach_twin(chain, calib, build_variant(args.model))
     if calib is not None and args.write_calibration:
         calib.save(args.write_calibration)
     bus = VirtualBus(chain, wire_accurate=args.wire_accurate)

@@ -10,7 +10,8 @@ import math
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="describe or export a T. rex model variant")
     p.add_argument("--model", required=True, help="variant name: tail, biped")
-    p.add_argument("--scale", type=float, default=1.0, help="length scale (1.0 = full size)")
+    p.add_argument("--scale", type=float,
+                   help="length scale (default: the variant's own; 1.0 = full size)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--export", metavar="FILE.xml", help="write the compiled model as MJCF")
     p.set_defaults(run=run)
@@ -61,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from controller.errors import ConfigError
     from sim.variants import build_variant
 
-    if not (math.isfinite(args.scale) and 0 < args.scale <= 10):
+    if args.scale is not None and not (math.isfinite(args.scale) and 0 < args.scale <= 10):
         raise ConfigError(f"--scale must be in (0, 10], got {args.scale}")
     built = build_variant(args.model, scale=args.scale)
     if args.export:

@@ -1,0 +1,104 @@
+"""The MuJoCo rig twin as the virtual servos' plant (wired here: `hw` never imports `sim`).
+
+The virtual chain's servos report the twin's joints and move them: a Goal Position
+becomes the MuJoCo position actuator's target, torque off zeroes the actuator's gain
+(a free joint), and the physics runs in real time — `advance(now)` steps the model up to
+the wall clock. The twin is also the body-state source for a deployment (`body_state`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from calibration.convert import TICKS_PER_RAD, JointConverter
+from calibration.record import Calibration
+from controller.interfaces import BodyState
+from hw.virtual.plant import ShaftState
+from sim.body import SimSensors, SimWorld
+from sim.builder import BuiltModel
+
+MAX_CATCH_UP_S = 0.5  # a stalled host never makes the twin run minutes of physics at once
+
+
+class TwinPlant:
+    def __init__(self, built: BuiltModel, calibration: Calibration, start_time: float):
+        self.world = SimWorld(built)
+        self.sensors = SimSensors(self.world)
+        self.conv = JointConverter(calibration)
+        m = self.world.model
+        self._act = [m.actuator(n).id for n in calibration.joint_names]
+        self._jnt = [m.joint(n).id for n in calibration.joint_names]
+        self._gain = m.actuator_gainprm[self._act, 0].copy()
+        self._bias = m.actuator_biasprm[self._act, 1].copy()
+        self._limit = m.actuator_forcerange[self._act, 1].copy()
+        self._joint_of_key: dict[int, int] = {}
+        self._ids_sorted = sorted(calibration.servo_ids)
+        self.t0, self.steps = start_time, 0
+        self.started = False  # the twin waits on its stand until a servo gets a goal
+        self.dt = m.opt.timestep
+        for j in range(len(self._act)):
+            self._torque(j, False)
+
+    def _joint(self, key: int) -> int:
+        # The chain numbers its servos in ID order; the calibration says which joint each is.
+        return list(self.conv.servo_ids).index(self._ids_sorted[key])
+
+    def add(self, key: int, position: float) -> None:
+        self._joint_of_key[key] = self._joint(key)
+
+    def configure(self, key: int, gain_per_s: float, max_velocity: float) -> None:
+        """The twin's servo dynamics are the MuJoCo actuator's (sim/servo_actuator.py)."""
+
+    def _torque(self, j: int, on: bool) -> None:
+        m, a = self.world.model, self._act[j]
+        m.actuator_gainprm[a, 0] = self._gain[j] if on else 0.0
+        m.actuator_biasprm[a, 1] = self._bias[j] if on else 0.0
+
+    def command(self, key: int, goal: float | None) -> None:
+        j = self._joint_of_key[key]
+        if goal is None:
+            self._torque(j, False)
+            return
+        self._torque(j, True)
+        self.started = True
+        logical = goal + self.conv.homing_offsets[j]
+        rad = self.conv.direction[j] * (logical - self.conv.zero[j]) / TICKS_PER_RAD
+        self.world.data.ctrl[self._act[j]] = rad
+
+    def advance(self, now: float) -> None:
+        if not self.started:  # configuring with torque off: hold the stand pose, no clock
+            self.t0 = now
+            return
+        due = math.floor((now - self.t0) / self.dt)
+        n = min(due - self.steps, round(MAX_CATCH_UP_S / self.dt))
+        if n > 0:
+            mujoco.mj_step(self.world.model, self.world.data, nstep=n)
+        self.steps = max(self.steps + max(n, 0), due)
+
+    def read(self, key: int) -> ShaftState:
+        j = self._joint_of_key[key]
+        d = self.world.data
+        q = d.qpos[self.world.model.jnt_qposadr[self._jnt[j]]]
+        v = d.qvel[self.world.model.jnt_dofadr[self._jnt[j]]]
+        c = self.conv
+        shaft = c.zero[j] + c.direction[j] * q * TICKS_PER_RAD - c.homing_offsets[j]
+        load = float(d.actuator_force[self._act[j]] / self._limit[j])
+        return ShaftState(float(shaft), float(c.direction[j] * v * TICKS_PER_RAD),
+                          float(np.clip(c.direction[j] * load, -1, 1)))
+
+    def body_state(self) -> BodyState:
+        return self.sensors.body_state()
+
+
+def attach_twin(chain, calibration: Calibration, built: BuiltModel) -> TwinPlant:
+    """Replace a chain's plant by the twin (before any host talks to it)."""
+    plant = TwinPlant(built, calibration, chain.clock())
+    chain.plant = plant
+    for s in chain.servos:
+        s.plant = plant
+        plant.add(s.key, 0.0)
+        s.refresh()
+    return plant

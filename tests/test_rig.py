@@ -1,0 +1,73 @@
+"""The scaled rig model, its MuJoCo twin behind the virtual servos, and HIL parity."""
+
+from __future__ import annotations
+
+import json
+
+import dynamixel_sdk as sdk
+import numpy as np
+import pytest
+
+from calibration.cli import main
+from calibration.record import calibration_for_model
+from calibration.twin_plant import attach_twin
+from controller import genome as genome_io
+from hw.control_table import MODELS
+from hw.virtual.bus import VirtualBus
+from hw.virtual.chain import VirtualChain
+from sim.body import SimSensors, SimWorld
+from sim.servo_actuator import XL430_W250
+from tests.conftest import built
+
+
+def test_rig_is_the_scaled_tail_model_with_servo_actuators():
+    rig, tail = built("rig"), built("tail")
+    assert rig.scale == pytest.approx(0.05)
+    assert rig.model.body_subtreemass[0] == pytest.approx(tail.model.body_subtreemass[0] * 0.05**3)
+    a = rig.model.actuator("left_knee")
+    assert a.gainprm[0] == XL430_W250.kp and a.forcerange[1] == XL430_W250.force_limit
+    j = rig.model.joint("left_knee")
+    assert j.armature[0] == pytest.approx(XL430_W250.armature)
+    assert j.frictionloss[0] == pytest.approx(XL430_W250.frictionloss)
+    world = SimWorld(rig)
+    sensors = SimSensors(world)
+    lo, hi = rig.height_band_m
+    for _ in range(300):
+        world.advance()
+        assert lo <= sensors.body_state().torso_height <= hi
+
+
+def test_evolve_on_the_rig_model(tmp_path, capsys):
+    out = tmp_path / "rig"
+    assert main(["evolve", "--model", "rig", "--population", "6", "--generations", "1",
+                 "--steps", "30", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["physics_steps"] == 6 * 30 * 10  # 1/600 s physics on the rig
+
+
+def test_twin_plant_reports_the_model_pose_through_the_sdk():
+    calib = calibration_for_model("rig")
+    chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints})
+    twin = attach_twin(chain, calib, built("rig"))
+    with VirtualBus(chain) as vbus:
+        port = sdk.PortHandler(vbus.path)
+        port.openPort()
+        port.setBaudRate(1_000_000)
+        ph = sdk.PacketHandler(2.0)
+        stance = twin.world.data.ctrl.copy()
+        for k, j in enumerate(calib.joints):
+            pos = ph.read4ByteTxRx(port, j.servo_id, 132)[0]
+            expect = j.zero_ticks + j.direction * stance[k] * 4096 / (2 * np.pi)
+            assert pos == pytest.approx(expect, abs=2)
+        port.closePort()
+
+
+def test_parity_sim_vs_deployment_path(tmp_path, capsys):
+    rig = built("rig")
+    g = tmp_path / "g.npz"
+    genome_io.save(g, np.zeros(genome_io.N_GENES),
+                   genome_io.GenomeMeta("rig", list(rig.joint_names), extra={"scale": 0.05}))
+    assert main(["parity", "--genome", str(g), "--seconds", "10", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["seconds"] == 10 and out["ticks_compared"] >= 540
+    assert out["joint_rms_deg"] <= 2.0, out
