@@ -1,0 +1,50 @@
+"""Real-time loop benchmark: `trex deploy` driving the virtual chain for 10 000 ticks.
+
+    python bench/realtime.py [--ticks 10000] [--genome results/tail/best.npz]
+
+Starts `trex emulate --model tail` (its own process, as a USB adapter would be), runs
+`trex deploy` against its pty for ticks/60 seconds, and prints the deploy report.
+Target on an idle 2-core machine: lateness p99 ≤ 0.5 ms and no missed period.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ticks", type=int, default=10_000)
+    ap.add_argument("--genome", default="results/tail/best.npz")
+    args = ap.parse_args()
+    trex = [sys.executable, "-m", "calibration.cli"]
+    with tempfile.TemporaryDirectory() as tmp:
+        cal = Path(tmp) / "rig.json"
+        emu = subprocess.Popen([*trex, "emulate", "--model", "tail", "--write-calibration",
+                                str(cal)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                               text=True)
+        try:
+            port = emu.stdout.readline().strip()
+            out = subprocess.run([*trex, "deploy", "--port", port, "--genome", args.genome,
+                                  "--calibration", str(cal), "--duration",
+                                  str(args.ticks / 60), "--json"], capture_output=True,
+                                 text=True, check=True).stdout
+        finally:
+            emu.terminate()
+            emu.wait(timeout=30)
+    report = json.loads(out.strip().splitlines()[-1])
+    print(f"{report['ticks']} ticks: lateness p50 {report['lateness_p50_ms']:.3f} ms, p99 "
+          f"{report['lateness_p99_ms']:.3f} ms (target ≤ 0.5), max "
+          f"{report['lateness_max_ms']:.3f} ms; overruns {report['overruns']}, missed periods "
+          f"{report['missed_periods']} (target 0); tick compute p50 "
+          f"{report['compute_p50_ms']:.2f} ms; bus errors {report['bus_errors']}")
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()
