@@ -71,3 +71,42 @@ def test_parity_sim_vs_deployment_path(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["seconds"] == 10 and out["ticks_compared"] >= 540
     assert out["joint_rms_deg"] <= 2.0, out
+
+
+def test_body_line_round_trip():
+    from hw.body_link import decode_body, encode_body
+    from tests.fakes import body_state
+
+    s = body_state([[0.1, 0.02, 0.3], [0.1, -0.02, 0.3]], [[1, 0, 0], [0.9, -0.1, 0]],
+                   destination=(0.75, 0, 0), pitch=0.1, roll=-0.05, height=0.23)
+    back = decode_body(encode_body(s))
+    for a, b in zip(s, back, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6)
+
+
+def test_full_hil_path_emulate_twin_then_deploy_with_twin_body(tmp_path):
+    import subprocess
+    import sys
+
+    rig = built("rig")
+    g = tmp_path / "g.npz"
+    genome_io.save(g, np.zeros(genome_io.N_GENES),
+                   genome_io.GenomeMeta("rig", list(rig.joint_names), extra={"scale": 0.05}))
+    cal = tmp_path / "rig.json"
+    emu = subprocess.Popen([sys.executable, "-m", "calibration.cli", "emulate", "--model", "rig",
+                            "--plant", "twin", "--write-calibration", str(cal)],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        port = emu.stdout.readline().strip()
+        body = emu.stdout.readline().strip().split(" ", 1)[1]
+        r = subprocess.run([sys.executable, "-m", "calibration.cli", "deploy", "--port", port,
+                            "--genome", str(g), "--calibration", str(cal), "--duration", "2",
+                            "--max-speed", "6", "--body", f"twin:{body}", "--json"],
+                           capture_output=True, text=True, timeout=120)
+    finally:
+        emu.terminate()
+        emu.wait(timeout=30)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout.strip().splitlines()[-1])
+    assert rep["outcome"] == "completed" and rep["ticks"] >= 100
+    assert rep["goals_outside_limits"] == 0 and rep["final_torque"] == "off"

@@ -23,7 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calibration", required=True, help="calibration file (.json)")
     p.add_argument("--baud", type=int, default=1_000_000)
     p.add_argument("--duration", type=float, default=10.0, help="seconds to run")
-    p.add_argument("--body", default="static", help="static (default) or imu:PORT")
+    p.add_argument("--body", default="static",
+                   help="static (default), imu:PORT, or twin:PATH (the body line of "
+                        "'trex emulate --plant twin')")
     p.add_argument("--dry-run", action="store_true", help="read and compute, never write goals")
     p.add_argument("--hold", action="store_true", help="keep torque on at the end")
     p.add_argument("--max-speed", type=float, default=3.0, help="goal slew limit, rad/s")
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     genome_scale = float(meta.extra.get("scale", 1.0))
     brain = adapt_brain(brain_from_dict(meta.extra.get("brain", {})), genome_scale,
                         calib.rig_scale)
-    model_name = "tail" if meta.model == "rig" else meta.model
+    model_name = "rig" if meta.model == "rig" or args.body.startswith("twin") else meta.model
     world, start_body = static_body_state(model_name, calib.rig_scale)
     stance = world.data.ctrl.copy()
 
@@ -79,8 +81,16 @@ def run(args: argparse.Namespace) -> int:
 
         imu = SerialImu(args.body[4:])
         body = AttitudeBody(start_body, imu.attitude)
+    elif args.body.startswith("twin"):
+        from hw.body_link import BodyLink
+
+        if not args.body.startswith("twin:"):
+            raise ConfigError("--body twin needs the body link path: --body twin:/dev/pts/N "
+                              "(the second line 'trex emulate --plant twin' prints)")
+        imu = BodyLink(args.body[5:], start_body)
+        body = imu
     else:
-        raise ConfigError(f"--body {args.body!r}: use static or imu:PORT")
+        raise ConfigError(f"--body {args.body!r}: use static, imu:PORT or twin:PATH")
 
     bus = DynamixelBus(args.port, args.baud)
     bus.open()

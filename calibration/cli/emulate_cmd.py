@@ -83,18 +83,64 @@ def run(args: argparse.Namespace) -> int:
 
         if calib is None:
             raise ConfigError("--plant twin needs --model rig (the twin to run)")
-        attach_twin(chain, calib, build_variant(args.model))
+        twin = attach_twin(chain, calib, build_variant(args.model))
+    else:
+        twin = None
     if calib is not None and args.write_calibration:
         calib.save(args.write_calibration)
     bus = VirtualBus(chain, wire_accurate=args.wire_accurate)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    link = _BodyStream(chain, twin) if twin is not None else None
     with bus:
         print(bus.path, flush=True)
+        if link is not None:
+            print(f"body: {link.path}", flush=True)  # for trex deploy --body twin:PATH
         ids = ", ".join(str(s.dxl_id) for s in chain.servos)
         print(f"trex emulate: {len(chain.servos)} virtual {chain.servos[0].model.name} servos "
               f"(IDs {ids}) on {bus.path}; Ctrl-C stops", file=sys.stderr, flush=True)
         with contextlib.suppress(KeyboardInterrupt):
             stop.wait(args.seconds)
+    if link is not None:
+        link.stop()
     print(f"trex emulate: served {bus.packets} packets", file=sys.stderr)
     return 0
+
+
+class _BodyStream:
+    """Streams the twin's body state at 60 Hz on a second pty (hw/body_link.py)."""
+
+    def __init__(self, chain, twin):
+        import os
+        import tty
+
+        self.chain, self.twin = chain, twin
+        self.master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(self.master, False)
+        self._slave = slave
+        self.path = os.ttyname(slave)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import os
+
+        from hw.body_link import encode_body
+
+        while not self._stop.wait(1 / 60):
+            with self.chain.lock:
+                self.chain.plant.advance(self.chain.clock())
+                line = encode_body(self.twin.body_state())
+            with contextlib.suppress(OSError):  # nobody reading (buffer full): drop it
+                os.write(self.master, line)
+
+    def stop(self) -> None:
+        import os
+
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        for fd in (self.master, self._slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)

@@ -1,0 +1,78 @@
+"""The rig twin's body state over a serial line (a second pty of `trex emulate`).
+
+Line protocol (ASCII, one sample per line): 18 comma-separated numbers — left eye
+position (3), right eye position (3), left eye facing (3), right eye facing (3),
+destination (3), pitch, roll, torso height (m, rad). The newest complete line wins; a
+background thread reads, so the 60 Hz tick never waits on it.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import serial
+
+from controller.errors import TrexError
+from controller.interfaces import BodyState
+
+FIELDS = 18
+
+
+def encode_body(state: BodyState) -> bytes:
+    values = np.concatenate([np.ravel(state.eye_pos), np.ravel(state.eye_dir),
+                             np.ravel(state.destination), np.ravel(state.pitch),
+                             np.ravel(state.roll), np.ravel(state.torso_height)])
+    return (",".join(f"{v:.7g}" for v in values) + "\n").encode()
+
+
+def decode_body(line: bytes) -> BodyState:
+    v = [float(x) for x in line.decode("ascii").strip().split(",")]
+    if len(v) != FIELDS or not all(math.isfinite(x) for x in v):
+        raise ValueError("bad body line")
+    a = np.array(v)
+    return BodyState(a[0:6].reshape(2, 3), a[6:12].reshape(2, 3), a[12:15], a[15], a[16],
+                     a[17])
+
+
+class BodyLink:
+    def __init__(self, url: str, initial: BodyState, timeout_s: float = 2.0):
+        try:
+            self.port = serial.serial_for_url(url, baudrate=1_000_000, timeout=0.05)
+        except (serial.SerialException, ValueError) as e:
+            raise TrexError(f"cannot open the twin's body link {url}: {e}; it is the second "
+                            f"line 'trex emulate --plant twin' prints") from None
+        self.state, self.samples, self.bad_lines = initial, 0, 0
+        self._stop = threading.Event()
+        self._first = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True, name="body-link")
+        self._thread.start()
+        if not self._first.wait(timeout_s):
+            self.close()
+            raise TrexError(f"no body state on {url} within {timeout_s:g} s; is 'trex emulate "
+                            f"--plant twin' running?")
+
+    def _read(self) -> None:
+        buf = b""
+        while not self._stop.is_set():
+            try:
+                buf += self.port.read(4096)
+            except serial.SerialException:
+                return
+            *lines, buf = buf.split(b"\n")
+            for line in lines[-2:]:  # only the newest matters
+                try:
+                    self.state = decode_body(line)
+                    self.samples += 1
+                    self._first.set()
+                except (ValueError, UnicodeDecodeError):
+                    self.bad_lines += 1
+
+    def body_state(self) -> BodyState:
+        return self.state
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self.port.close()
