@@ -20,3 +20,16 @@ def built(name: str, scale: float | None = None):
 @pytest.fixture(params=["tail", "biped"])
 def variant(request):
     return built(request.param)
+
+
+def wait_until(predicate, timeout: float = 5.0, poll: float = 0.01) -> bool:
+    """Poll a condition until it holds or `timeout` passes (every wait in the tests is
+    bounded and waits on state, not on a guessed duration)."""
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return bool(predicate())

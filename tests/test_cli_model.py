@@ -30,7 +30,7 @@ def test_model_json_contract(name, capsys):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["model", "--model", "stegosaurus"], "choose one of: biped, tail"),
+    (["model", "--model", "stegosaurus"], "choose one of: biped, rig, tail"),
     (["model", "--model", "tail", "--frobnicate"], "unrecognized arguments"),
     (["model", "--model", "tail", "--export", "/nonexistent-dir/m.xml"], "does not exist"),
     (["model", "--model", "tail", "--scale", "-1"], "--scale"),

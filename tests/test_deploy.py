@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -19,6 +18,7 @@ from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from hw.virtual.faults import FaultInjector, parse_faults
+from tests.conftest import wait_until
 
 
 @pytest.fixture(scope="module")
@@ -124,21 +124,21 @@ def test_a_killed_host_leaves_the_servos_stopped_by_their_watchdog(rig, genome_f
                              "--genome", str(genome_file), "--calibration", str(cal),
                              "--duration", "60"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while not all(s.torque_on for s in chain.servos):  # wait until it runs
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.02)
-    time.sleep(0.3)
+    # Wait until it runs: torque on, and the legs on their way from straight to the stance.
+    assert wait_until(lambda: proc.poll() is None and all(s.torque_on for s in chain.servos)
+                      and abs(chain.servos[1].get("present_position") - 2048) > 50, 60)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
-    deadline = time.monotonic() + 5
-    while not all(s.get("bus_watchdog") == 0xFF for s in chain.servos):
-        assert time.monotonic() < deadline, [s.get("bus_watchdog") for s in chain.servos]
-        time.sleep(0.02)
+    assert wait_until(lambda: all(s.get("bus_watchdog") == 0xFF for s in chain.servos), 5), \
+        [s.get("bus_watchdog") for s in chain.servos]
     before = [s.plant.read(s.key).position for s in chain.servos]
-    time.sleep(0.2)
+    ticks = chain.packets_handled
+    # The host is dead: only the bus's own 5 ms ticks advance the plant now. Wait for a
+    # good number of them (the plant time moves on), then check nothing moved.
+    t0 = chain.plant.time
+    assert wait_until(lambda: chain.plant.time - t0 > 0.2, 5)
     after = [s.plant.read(s.key).position for s in chain.servos]
-    chain.tick()
+    assert chain.packets_handled == ticks
     np.testing.assert_allclose(after, before, atol=1.0)  # stopped where they were
 
 

@@ -8,13 +8,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
 from calibration.cli import main
 from controller import genome as genome_io
+from tests.conftest import wait_until
 
 SMALL = ["--population", "8", "--steps", "60", "--workers", "2"]
 
@@ -99,11 +99,10 @@ def test_ctrl_c_leaves_a_checkpoint_and_exits_cleanly(tmp_path):
         [sys.executable, "-m", "calibration.cli", "evolve", "--population", "8", "--steps",
          "300", "--generations", "1000", "--workers", "1", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (out / "checkpoint.npz").exists():  # wait for the first generation
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "no checkpoint within 120 s"
-        time.sleep(0.05)
+    # Wait for the first generation's checkpoint (or the process dying early).
+    assert wait_until(lambda: (out / "checkpoint.npz").exists() or proc.poll() is not None,
+                      120), "no checkpoint within 120 s"
+    assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130

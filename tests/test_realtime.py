@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import itertools
 import threading
-import time
 
 import pytest
 
 from controller.realtime import RealtimeLoop
+from tests.conftest import wait_until
 
 
 class FakeClock:
@@ -71,10 +71,7 @@ def test_imu_line_protocol_over_a_pyserial_loopback():
     imu = SerialImu("loop://")
     try:
         imu.port.write(b"garbage\n12.5,-3.0\n")
-        deadline = time.monotonic() + 3
-        while not imu.fresh():
-            assert time.monotonic() < deadline
-            time.sleep(0.01)
+        assert wait_until(imu.fresh, 3)
         pitch, roll = imu.attitude()
         assert pitch == pytest.approx(0.21817, abs=1e-4) and roll == pytest.approx(-0.05236,
                                                                                      abs=1e-4)

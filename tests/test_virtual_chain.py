@@ -12,6 +12,7 @@ from hw.control_table import XL430_W250, XM430_W350
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from hw.virtual.faults import FaultInjector, parse_faults
+from tests.conftest import wait_until
 
 ADDR = {name: it.address for name, it in XL430_W250.items.items()}
 
@@ -38,14 +39,6 @@ def bus_factory():
         bus.stop()
 
 
-def wait_until(predicate, timeout=3.0):
-    """Poll a condition on the servo state, bounded; never a bare sleep."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
 
 
 def test_codec_matches_reference_vectors():
