@@ -12,6 +12,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", help="variant (default: the model the genome was evolved for)")
     p.add_argument("--steps", type=int, help="1/60 s steps (default: the evolution's episode)")
     p.add_argument("--video", metavar="FILE.mp4|.gif", help="render the episode offscreen")
+    p.add_argument("--size", default="640x360", help="video frame size WxH")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run)
 
@@ -43,7 +44,13 @@ def run(args: argparse.Namespace) -> int:
     out["genome"] = args.genome
     out["model"] = model
     if args.video:
-        out["video_frames"] = render_video(built, rec, args.video)
+        try:
+            width, height = (int(v) for v in args.size.lower().split("x"))
+        except ValueError:
+            raise ConfigError(f"--size {args.size!r}: use WIDTHxHEIGHT, e.g. 640x360") from None
+        if not (16 <= width <= 1920 and 16 <= height <= 1080):
+            raise ConfigError(f"--size {args.size}: width 16–1920 and height 16–1080")
+        out["video_frames"] = render_video(built, rec, args.video, width, height)
         out["video"] = args.video
     if args.json:
         print(json.dumps(out))
