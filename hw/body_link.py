@@ -12,10 +12,10 @@ import math
 import threading
 
 import numpy as np
-import serial
 
 from controller.errors import TrexError
 from controller.interfaces import BodyState
+from hw.serial_lines import LineReader
 
 FIELDS = 18
 
@@ -38,41 +38,25 @@ def decode_body(line: bytes) -> BodyState:
 
 class BodyLink:
     def __init__(self, url: str, initial: BodyState, timeout_s: float = 2.0):
-        try:
-            self.port = serial.serial_for_url(url, baudrate=1_000_000, timeout=0.05)
-        except (serial.SerialException, ValueError) as e:
-            raise TrexError(f"cannot open the twin's body link {url}: {e}; it is the second "
-                            f"line 'trex emulate --plant twin' prints") from None
         self.state, self.samples, self.bad_lines = initial, 0, 0
-        self._stop = threading.Event()
         self._first = threading.Event()
-        self._thread = threading.Thread(target=self._read, daemon=True, name="body-link")
-        self._thread.start()
+        self._reader = LineReader(url, self._line, 1_000_000, "the twin's body link")
         if not self._first.wait(timeout_s):
             self.close()
-            raise TrexError(f"no body state on {url} within {timeout_s:g} s; is 'trex emulate "
-                            f"--plant twin' running?")
+            raise TrexError(f"no body state on {url} within {timeout_s:g} s; it is the second "
+                            f"line 'trex emulate --plant twin' prints")
 
-    def _read(self) -> None:
-        buf = b""
-        while not self._stop.is_set():
-            try:
-                buf += self.port.read(4096)
-            except serial.SerialException:
-                return
-            *lines, buf = buf.split(b"\n")
-            for line in lines[-2:]:  # only the newest matters
-                try:
-                    self.state = decode_body(line)
-                    self.samples += 1
-                    self._first.set()
-                except (ValueError, UnicodeDecodeError):
-                    self.bad_lines += 1
+    def _line(self, line: bytes) -> None:
+        try:
+            self.state = decode_body(line)
+        except (ValueError, UnicodeDecodeError):
+            self.bad_lines += 1
+            return
+        self.samples += 1
+        self._first.set()
 
     def body_state(self) -> BodyState:
         return self.state
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=1.0)
-        self.port.close()
+        self._reader.close()

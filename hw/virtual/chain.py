@@ -42,23 +42,20 @@ class VirtualChain:
                 return s
         return None
 
-    def tick(self) -> None:
-        """Advance the physics to now and check the bus watchdogs."""
+    def tick(self) -> float:
+        """Advance the physics to now, check the bus watchdogs; returns now."""
         with self.lock:
             now = self.clock()
             self.plant.advance(now)
             for s in self.servos:
                 s.check_watchdog(now)
                 s.refresh()
+            return now
 
     # -- packet handling ----------------------------------------------------------------
     def handle(self, packet: p.Packet) -> list[Reply]:
         with self.lock:
-            now = self.clock()
-            self.plant.advance(now)
-            for s in self.servos:
-                s.check_watchdog(now)
-                s.refresh()
+            now = self.tick()  # every packet sees the servos as they are right now
             self.packets_handled += 1
             return self._dispatch(packet, now)
 
