@@ -48,6 +48,8 @@ class EpisodeResult(NamedTuple):
     final_eye_distance_m: np.ndarray
     fell: np.ndarray  # bool
     fell_time_s: np.ndarray  # first time the torso fell, NaN if it never did
+    max_abs_pitch_rad: np.ndarray  # the torso's largest |pitch| over the episode
+    final_pitch_rad: np.ndarray  # the torso's pitch at the end (nose-down positive)
     physics_steps: int
 
 
@@ -141,6 +143,8 @@ def _merge(parts: list[EpisodeResult]) -> EpisodeResult:
         final_eye_distance_m=cat("final_eye_distance_m"),
         fell=cat("fell"),
         fell_time_s=cat("fell_time_s"),
+        max_abs_pitch_rad=cat("max_abs_pitch_rad"),
+        final_pitch_rad=cat("final_pitch_rad"),
         physics_steps=sum(p.physics_steps for p in parts),
     )
 
@@ -172,6 +176,7 @@ class _Lane:
         warm = np.zeros((P, m.nv))
         start_x = layout.torso_position(sd)[:, 0].copy()
         min_eye = np.full(P, np.inf)
+        max_pitch = np.zeros(P)
         fell_time = np.full(P, np.nan)
         active = np.ones(P, dtype=bool)
         early = spec.early_stop
@@ -183,6 +188,7 @@ class _Lane:
             acc.add(geometry, body, active if early else None)
             np.minimum(min_eye, _horizontal_eye_distance(geometry, body), out=min_eye,
                        where=active)
+            np.maximum(max_pitch, np.abs(body.pitch), out=max_pitch, where=active)
             fallen = (body.torso_height < ev.fall_height) & np.isnan(fell_time)
             fell_time[fallen] = t * CONTROL_DT
             if early:
@@ -214,6 +220,7 @@ class _Lane:
             min_eye_distance_m=np.minimum(min_eye, final_eye),
             final_eye_distance_m=final_eye,
             fell=~np.isnan(fell_time), fell_time_s=fell_time,
+            max_abs_pitch_rad=max_pitch, final_pitch_rad=np.asarray(body.pitch).copy(),
             physics_steps=physics_steps)
         return result, rec
 

@@ -40,6 +40,8 @@ def report(result: EpisodeResult, steps: int) -> dict:
         "in_band_fraction": num(result.in_band_fraction[0]),
         "fell": bool(result.fell[0]),
         "fell_time_s": num(result.fell_time_s[0]),
+        "final_pitch_deg": num(np.degrees(result.final_pitch_rad[0])),
+        "max_abs_pitch_deg": num(np.degrees(result.max_abs_pitch_rad[0])),
     }
     out.update({f"term_{k}": num(v[0]) for k, v in result.terms.items()})
     return out

@@ -9,6 +9,7 @@ torque off (always, also on Ctrl-C, errors and safe stops).
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import sys
@@ -118,8 +119,15 @@ def run(args: argparse.Namespace) -> int:
             joints.command(targets[0])
             status.maybe_print(now)
 
-        RealtimeLoop().run(step, duration_s=args.duration, stop=threading.Event(),
-                           stats=stats)
+        # A full garbage collection can stall a tick for tens of milliseconds: collect
+        # now, then keep the collector off while the loop runs (the tick allocates little).
+        gc.collect()
+        gc.disable()
+        try:
+            RealtimeLoop().run(step, duration_s=args.duration, stop=threading.Event(),
+                               stats=stats)
+        finally:
+            gc.enable()
     except SafeStop as e:
         outcome = str(e)
         print(f"trex deploy: {e}", file=sys.stderr)

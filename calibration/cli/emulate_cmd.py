@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import signal
 import sys
 import threading
@@ -92,6 +93,10 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     link = _BodyStream(chain, twin) if twin is not None else None
+    # The servos answer within microseconds; a full garbage collection would stall a
+    # reply past the host's timeout. Replies free themselves by reference counting.
+    gc.collect()
+    gc.disable()
     with bus:
         print(bus.path, flush=True)
         if link is not None:

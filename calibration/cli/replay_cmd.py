@@ -59,5 +59,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{model}: E = {out['fitness']:.1f}; forward {out['forward_distance_m']:.2f} m; "
               f"closest eye-to-goal {out['min_eye_distance_m']:.2f} m, final "
               f"{out['final_eye_distance_m']:.2f} m; in band "
-              f"{100 * out['in_band_fraction']:.1f} %; {fell}")
+              f"{100 * out['in_band_fraction']:.1f} %; {fell}; torso pitch at the end "
+              f"{out['final_pitch_deg']:.0f}° (max {out['max_abs_pitch_deg']:.0f}°)")
     return 0
