@@ -43,6 +43,9 @@ def test_evolve_on_the_rig_model(tmp_path, capsys):
                  "--steps", "30", "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["physics_steps"] == 6 * 30 * 10  # 1/600 s physics on the rig
+    _, meta = genome_io.load(out / "best.npz", model="rig")
+    assert meta.extra["scale"] == pytest.approx(0.05)  # evolved on the 1:20 rig, not full size
+    assert "scale = 0.05" in (out / "config.toml").read_text()
 
 
 def test_twin_plant_reports_the_model_pose_through_the_sdk():

@@ -60,7 +60,10 @@ def _config(args: argparse.Namespace):
             ga[key] = getattr(args, flag)
     GaConfig(**ga)  # validates the rates
     ga.pop("population")
-    return quick, RunConfig(model=pick["model"], population=pick["population"],
+    from sim.variants import morphology
+
+    scale = morphology(pick["model"]).default_scale  # the rig evolves at its own 1:20
+    return quick, RunConfig(model=pick["model"], scale=scale, population=pick["population"],
                             generations=pick["generations"], steps=pick["steps"], seed=args.seed,
                             workers=workers, optimizer=args.optimizer,
                             early_stop=args.early_stop, backend=args.backend, ga=ga)
