@@ -47,7 +47,6 @@ PARAMETERS: dict[str, tuple[float, tuple[float, float]]] = {
     "output_gain": (1.0, (0.5, 2.0)),  # × on the oscillating part of every target
 }
 DEFAULT_OUTPUTS: tuple[str, ...] = ("u_left", "u_right", "rate_scale", "hip_offset")
-_DERIVED = ("u_left", "u_right", "rate_scale", "fatigue", "hip_offset", "output_gain")
 
 
 @dataclass(frozen=True)
@@ -90,13 +89,6 @@ class BrainConfig:
 
     def max_rate_scale(self) -> float:
         return self.range("rate_scale")[1] if "rate_scale" in self.outputs else 1.0
-
-    def scaled_in_time(self, factor: float, distance_scale_m: float) -> BrainConfig:
-        """The same gait on a body whose time runs `factor` × faster (Froude scaling)."""
-        import dataclasses
-
-        return dataclasses.replace(self, t_r=self.t_r * factor, t_a=self.t_a * factor,
-                                   distance_scale_m=distance_scale_m)
 
 
 def joint_roles(joint_names: tuple[str, ...]) -> dict[str, int]:
