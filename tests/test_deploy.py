@@ -145,10 +145,11 @@ def test_a_killed_host_leaves_the_servos_stopped_by_their_watchdog(rig, genome_f
 def test_missing_port_names_it_and_how_to_find_the_adapter(genome_file, tmp_path, capsys):
     cal = tmp_path / "c.json"
     calibration_for_model("tail").save(cal)
-    assert main(["deploy", "--port", "/dev/ttyUSB-nonexistent", "--genome", str(genome_file),
+    missing = tmp_path / "no-such-adapter"  # a path that is certainly not a device
+    assert main(["deploy", "--port", str(missing), "--genome", str(genome_file),
                  "--calibration", str(cal)]) == 2
     err = capsys.readouterr().err
-    assert "/dev/ttyUSB-nonexistent does not exist" in err and "ls /dev/serial/by-id" in err
+    assert f"{missing} does not exist" in err and "ls /dev/serial/by-id" in err
     assert err.count("\n") == 1
 
 
