@@ -115,6 +115,7 @@ class EvolutionRun:
         self.evaluations = 0
         self.physics_steps = 0
         self.wall_before = 0.0
+        self._t0: float | None = None  # set when run() starts
         if resume:
             self._load()
         else:
@@ -183,7 +184,8 @@ class EvolutionRun:
 
     # -- loop -----------------------------------------------------------------------
     def wall_s(self) -> float:
-        return self.wall_before + (time.perf_counter() - self._t0 if hasattr(self, "_t0") else 0)
+        running = time.perf_counter() - self._t0 if self._t0 is not None else 0.0
+        return self.wall_before + running
 
     def run(self, progress: Callable[[dict], None] | None = None) -> dict:
         self._t0 = time.perf_counter()

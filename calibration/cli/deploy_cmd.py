@@ -74,22 +74,21 @@ def run(args: argparse.Namespace) -> int:
     world, start_body = static_body_state(model_name, calib.rig_scale)
     stance = world.data.ctrl.copy()
 
-    imu = None
+    source = None  # a body-state source with a port to close (IMU or twin link)
     if args.body == "static":
         body = StaticBody(start_body)
     elif args.body.startswith("imu:"):
         from hw.imu import SerialImu
 
-        imu = SerialImu(args.body[4:])
-        body = AttitudeBody(start_body, imu.attitude)
+        source = SerialImu(args.body[4:])
+        body = AttitudeBody(start_body, source.attitude)
     elif args.body.startswith("twin"):
         from hw.body_link import BodyLink
 
         if not args.body.startswith("twin:"):
             raise ConfigError("--body twin needs the body link path: --body twin:/dev/pts/N "
                               "(the second line 'trex emulate --plant twin' prints)")
-        imu = BodyLink(args.body[5:], start_body)
-        body = imu
+        source = body = BodyLink(args.body[5:], start_body)
     else:
         raise ConfigError(f"--body {args.body!r}: use static, imu:PORT or twin:PATH")
 
@@ -141,8 +140,8 @@ def run(args: argparse.Namespace) -> int:
             except SafeStop as e:
                 print(f"trex deploy: {e}", file=sys.stderr)
         bus.close()
-        if imu is not None:
-            imu.close()
+        if source is not None:
+            source.close()
     if stats.ticks >= 60:
         print(file=sys.stderr)  # end the live status line
     report = {**stats.summary(), "outcome": outcome,
