@@ -15,10 +15,23 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 log = logging.getLogger(__name__)
+
+OVERRUN_LOG_LIMIT = 1000  # keep the first ones: a run that overruns all the time is broken
+
+
+class Overrun(NamedTuple):
+    """One overrun, on the loop's clock, so it can be matched against other processes'
+    timelines (e.g. a witness that sees the whole machine pause)."""
+
+    tick: int
+    deadline_s: float  # when the tick was due
+    done_s: float  # when its step returned, past the next deadline
+    missed: int  # periods skipped afterwards
 
 
 @dataclass
@@ -28,6 +41,7 @@ class LoopStats:
     missed_periods: int = 0  # deadlines skipped because of overruns
     lateness_s: list[float] = field(default_factory=list)  # tick start − deadline
     compute_s: list[float] = field(default_factory=list)  # time inside the step
+    overrun_log: list[Overrun] = field(default_factory=list)
 
     def summary(self) -> dict[str, float | int]:
         def pct(values, q):
@@ -79,6 +93,8 @@ class RealtimeLoop:
                     missed = int(late // self.period) + 1
                     stats.overruns += 1
                     stats.missed_periods += missed
+                    if len(stats.overrun_log) < OVERRUN_LOG_LIMIT:
+                        stats.overrun_log.append(Overrun(k - 1, deadline, done, missed))
                     log.warning("control tick %d overran by %.2f ms; skipping %d period(s)",
                                 k - 1, late * 1e3, missed)
                     k += missed

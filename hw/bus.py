@@ -7,6 +7,7 @@ where, and the usual causes, instead of an SDK result code.
 from __future__ import annotations
 
 import os
+import select
 from collections import Counter
 
 import dynamixel_sdk as sdk
@@ -38,10 +39,29 @@ def describe_hw_error(bits: int) -> str:
     return ", ".join(names) or f"status 0x{bits:02x}"
 
 
+class WaitingPortHandler(sdk.PortHandler):
+    """A PortHandler that sleeps on the port while it waits for a reply.
+
+    The SDK opens the port non-blocking and calls readPort in a tight loop until the
+    reply is complete or the packet timeout passes. That spin holds a core (and the GIL):
+    measured against the virtual chain, it delayed the kernel's delivery of tty bytes so
+    that 2 % of Sync Reads took 3–6 ms instead of 0.5 ms. Waiting in select() on the
+    port's descriptor, bounded by the same packet timeout, returns as soon as a byte
+    arrives and lets everything else run meanwhile.
+    """
+
+    def readPort(self, length: int) -> bytes:
+        if self.ser.in_waiting == 0:
+            remaining_s = (self.packet_timeout - self.getTimeSinceStart()) / 1000.0
+            if remaining_s > 0:
+                select.select([self.ser.fileno()], [], [], remaining_s)
+        return self.ser.read(length)
+
+
 class DynamixelBus:
     def __init__(self, port: str, baud: int = 1_000_000, retries: int = 2):
         self.port_name, self.baud, self.retries = port, int(baud), int(retries)
-        self.port: sdk.PortHandler | None = None
+        self.port: WaitingPortHandler | None = None
         self.ph = sdk.PacketHandler(2.0)
         self.errors: Counter[str] = Counter()
 
@@ -49,7 +69,7 @@ class DynamixelBus:
         if not os.path.exists(self.port_name):
             raise BusError(f"port {self.port_name} does not exist; find your U2D2/USB adapter "
                            f"with 'ls /dev/serial/by-id' (or start 'trex emulate')")
-        port = sdk.PortHandler(self.port_name)
+        port = WaitingPortHandler(self.port_name)
         try:
             opened = port.openPort()
         except Exception as e:  # pyserial raises SerialException/OSError subclasses

@@ -65,8 +65,9 @@ def test_normal_run(rig, genome_file, capsys):
     assert code == 0 and rep["outcome"] == "completed"
     assert rep["ticks"] >= 110 and rep["goals_outside_limits"] == 0
     for key in ("overruns", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms",
-                "bus_errors", "max_temperature_c", "min_voltage_v"):
+                "bus_errors", "max_temperature_c", "min_voltage_v", "overrun_log"):
         assert key in rep
+    assert len(rep["overrun_log"]) == min(rep["overruns"], 1000)
     assert rep["final_torque"] == "off"
     assert all(s.get("torque_enable") == 0 for s in chain.servos)
     assert all(s.get("return_delay_time") == 0 for s in chain.servos)
@@ -177,3 +178,22 @@ def test_genome_for_other_joints_is_refused_before_torque(rig, tmp_path, capsys)
                  str(cal)]) == 2
     assert "refusing before any torque is enabled" in capsys.readouterr().err
     assert chain.packets_handled == 0 and not any(s.torque_on for s in chain.servos)
+
+
+def test_waiting_for_a_late_reply_sleeps_on_the_port_instead_of_spinning():
+    from hw.bus import DynamixelBus
+
+    chain = VirtualChain({1: MODELS["xl430"]}, faults=FaultInjector(parse_faults("delay=25")))
+    with VirtualBus(chain) as vbus:
+        bus = DynamixelBus(vbus.path)
+        bus.open()
+        try:
+            ser, reads = bus.port.ser, []
+            original = ser.read
+            ser.read = lambda n: reads.append(n) or original(n)
+            assert bus.read(1, MODELS["xl430"], "present_position") == 2048
+        finally:
+            bus.close()
+    # The SDK alone polls the non-blocking port thousands of times in 25 ms; waiting in
+    # select() reads once the reply is there (a few reads: header, then the rest).
+    assert 1 <= len(reads) <= 10 and bus.errors == {}

@@ -50,6 +50,10 @@ def test_overrun_skips_whole_periods_instead_of_bursting():
 
     stats = loop.run(step, duration_s=0.2)
     assert stats.overruns == 1 and stats.missed_periods == 3
+    (overrun,) = stats.overrun_log  # when it happened, to match against other timelines
+    assert overrun.tick == 3 and overrun.missed == 3
+    assert overrun.deadline_s == pytest.approx(0.03, abs=3e-4)
+    assert overrun.done_s - overrun.deadline_s == pytest.approx(0.035, abs=3e-4)
     gaps = [b - a for a, b in itertools.pairwise(starts)]
     assert gaps[3] == pytest.approx(0.04, abs=3e-4)  # next tick on the next free deadline
     assert all(g == pytest.approx(0.01, abs=3e-4) for i, g in enumerate(gaps) if i != 3)

@@ -151,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
               "min_voltage_v": _num(joints.min_voltage_v) if joints else None,
               "final_torque": joints.final_torque if joints else "off",
               "unreachable_servos": joints.unreachable if joints else [],
-              "dry_run": args.dry_run}
+              "dry_run": args.dry_run,
+              # On time.perf_counter (CLOCK_MONOTONIC on Linux: shared by every process).
+              "overrun_log": [o._asdict() for o in stats.overrun_log]}
     print(f"ticks {report['ticks']}, overruns {report['overruns']}, lateness p50/p99/max "
           f"{report['lateness_p50_ms']:.3f}/{report['lateness_p99_ms']:.3f}/"
           f"{report['lateness_max_ms']:.3f} ms, bus errors {report['bus_errors']}, "
