@@ -72,7 +72,9 @@ class TwinPlant:
         if not self.started:  # configuring with torque off: hold the stand pose, no clock
             self.t0 = now
             return
-        due = math.floor((now - self.t0) / self.dt)
+        # The tolerance keeps a time of exactly k/60 s at 4k steps of 1/240 s (the
+        # division alone gives 4k − 1 for 1.6 % of k).
+        due = math.floor((now - self.t0) / self.dt + 1e-9)
         n = min(due - self.steps, round(MAX_CATCH_UP_S / self.dt))
         if n > 0:
             mujoco.mj_step(self.world.model, self.world.data, nstep=n)

@@ -182,6 +182,7 @@ class Controller:
         self.start_pose = np.clip(pose, self.lower, self.upper)
         self.cpg.reset(np.array([0.1, 0.0, 0.0, 0.1]))
         self.time = 0.0
+        self.ticks = 0
         self.parameters = np.tile(self._derive0_col.T, (self.population, 1))
         self._features[:] = 0.0
         self._feedback[:] = 0.0
@@ -189,6 +190,17 @@ class Controller:
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
         return self.parameters[:, _COLUMNS.index(name)]
+
+    def tick_to(self, period: int, body: BodyState, joint_positions: np.ndarray) -> np.ndarray:
+        """The targets for a real-time loop's period `period` (0, 1, …).
+
+        When the loop skipped periods (an overrun), the controller first ticks through
+        them on the same readings, so the oscillator stays on the wall clock with the
+        body, which kept moving meanwhile; only the last tick's targets are sent.
+        """
+        while self.ticks < period:
+            self.tick(body, joint_positions)
+        return self.tick(body, joint_positions)
 
     def tick(self, body: BodyState, joint_positions: np.ndarray,
              geometry: EyeGeometry | None = None) -> np.ndarray:
@@ -222,6 +234,7 @@ class Controller:
             y *= pt[_GAIN]
         targets = (self._targets_of_t @ f)[:, :P].T
         self.time += self.config.dt
+        self.ticks += 1
         if self.time < self.config.ramp_s:
             w = self.time / self.config.ramp_s
             w = w * w * (3.0 - 2.0 * w)  # smoothstep: zero slope at both ends

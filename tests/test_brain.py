@@ -156,6 +156,18 @@ def test_ramp_starts_from_present_pose_without_jolt():
     assert max(steps[:59]) <= 1.25 * max(steps[120:])
 
 
+def test_tick_to_runs_skipped_periods_so_the_gait_keeps_the_wall_clock():
+    rng = np.random.default_rng(9)
+    g = rng.uniform(-4, 4, genome.N_GENES)
+    body = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    every, skipping = _controller(g), _controller(g)
+    for k in range(120):
+        expected = every.tick(body, STANCE)
+        if k % 7 != 3:  # the loop overran into periods 3, 10, 17, …: skipped, never sent
+            np.testing.assert_array_equal(skipping.tick_to(k, body, STANCE), expected)
+    assert skipping.ticks == every.ticks == 120 and skipping.time == every.time
+
+
 def test_default_controller_oscillates_legs_in_antiphase():
     c = _controller(np.zeros(genome.N_GENES))
     body = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])

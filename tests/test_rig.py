@@ -65,15 +65,32 @@ def test_twin_plant_reports_the_model_pose_through_the_sdk():
         port.closePort()
 
 
-def test_parity_sim_vs_deployment_path(tmp_path, capsys):
+def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path, capsys, monkeypatch):
+    """On the loop's clock the twin's physics does not depend on how punctual this host
+    is; an 80 ms stall at tick 300 (a paused VM, a swap-in) costs a few ticks, and the
+    gait stays in phase because the controller ticks through the skipped periods."""
+    import time
+
+    from controller.brain import Controller
+
     rig = built("rig")
     g = tmp_path / "g.npz"
     genome_io.save(g, np.zeros(genome_io.N_GENES),
                    genome_io.GenomeMeta("rig", list(rig.joint_names), extra={"scale": 0.05}))
-    assert main(["parity", "--genome", str(g), "--seconds", "10", "--json"]) == 0
+    tick_to = Controller.tick_to
+
+    def stalling_tick_to(self, period, body, q):
+        if period == 300 and self.ticks == 300:
+            time.sleep(0.08)
+        return tick_to(self, period, body, q)
+
+    monkeypatch.setattr(Controller, "tick_to", stalling_tick_to)
+    assert main(["parity", "--genome", str(g), "--seconds", "10", "--clock", "loop",
+                 "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert out["seconds"] == 10 and out["ticks_compared"] >= 540
-    assert out["joint_rms_deg"] <= 2.0, out
+    assert out["seconds"] == 10 and out["clock"] == "loop"
+    assert 540 <= out["ticks_compared"] <= 597 and out["deploy_overruns"] >= 1
+    assert out["joint_rms_deg"] <= 1.5, out  # ≈ 1.9–2.2° if skipped periods are dropped
 
 
 def test_body_line_round_trip():

@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
 
         def step(k: int, now: float) -> None:
             state = joints.read()
-            targets = controller.tick(body.body_state(), state.positions)
+            targets = controller.tick_to(k, body.body_state(), state.positions)
             joints.command(targets[0])
             status.maybe_print(now)
 

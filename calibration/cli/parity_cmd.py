@@ -21,8 +21,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--max-speed", type=float, default=6.0,
                    help="deployment slew limit, rad/s (XL430 no-load speed ≈ 6)")
+    p.add_argument("--clock", choices=("wall", "loop"), default="wall",
+                   help="the twin's time: the wall clock, as a rig would (default), or the "
+                        "control loop's deadlines, which leaves the host's timing out")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=run)
+
+
+class LoopClock:
+    """The control loop's time for the twin: deadline k reads as k periods, however late
+    the host really got there (a paused host then pauses the physics too)."""
+
+    def __init__(self, period_s: float = 1 / 60):
+        self.period, self.now = period_s, 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def at_period(self, k: int) -> None:
+        self.now = k * self.period
 
 
 def rig_brain(meta, calib):
@@ -51,7 +68,7 @@ def direct(built, vec, brain, ticks: int):
     return traj, world.torso_position()
 
 
-def deployed(built, vec, brain, calib, ticks: int, max_speed: float):
+def deployed(built, vec, brain, calib, ticks: int, max_speed: float, clock: str = "wall"):
     import numpy as np
 
     from calibration.convert import JointConverter
@@ -64,11 +81,12 @@ def deployed(built, vec, brain, calib, ticks: int, max_speed: float):
     from hw.virtual.bus import VirtualBus
     from hw.virtual.chain import VirtualChain
 
-    chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints})
+    loop_clock = LoopClock() if clock == "loop" else None
+    chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints},
+                         **({"clock": loop_clock} if loop_clock else {}))
     twin = attach_twin(chain, calib, built)
-    # The SDK busy-polls the port while it waits for a reply, holding the GIL that the
-    # virtual servos' thread (in this same process) needs to answer; a short switch
-    # interval hands it over within 0.1 ms instead of Python's default 5 ms.
+    # The host loop and the virtual servos' thread share this process's GIL; a short
+    # switch interval hands it over within 0.1 ms instead of Python's default 5 ms.
     switch = sys.getswitchinterval()
     sys.setswitchinterval(1e-4)
     traj = np.full((ticks, 6), np.nan)
@@ -85,12 +103,14 @@ def deployed(built, vec, brain, calib, ticks: int, max_speed: float):
             joints.enable()
 
             def step(k: int, now: float) -> None:  # k: the deadline's index, k/60 s
+                if loop_clock is not None:
+                    loop_clock.at_period(k)
                 q = joints.read().positions
                 if k < ticks:
                     traj[k] = q
                 with chain.lock:
                     body = twin.body_state()
-                joints.command(ctl.tick(body, q)[0])
+                joints.command(ctl.tick_to(k, body, q)[0])
 
             stats = RealtimeLoop().run(step, duration_s=ticks / 60.0, stop=threading.Event())
             with chain.lock:
@@ -118,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     brain = rig_brain(meta, calib)
     ticks = round(args.seconds * 60)
     a, torso_a = direct(built, vec, brain, ticks)
-    b, torso_b, stats = deployed(built, vec, brain, calib, ticks, args.max_speed)
+    b, torso_b, stats = deployed(built, vec, brain, calib, ticks, args.max_speed, args.clock)
     seen = ~np.isnan(b).any(axis=1)  # ticks the deployment loop skipped are not compared
     diff = np.degrees(b[seen] - a[seen])
     n = int(seen.sum())
@@ -128,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
            "per_joint_rms_deg": dict(zip(built.joint_names,
                                          np.sqrt(np.mean(diff**2, axis=0)).tolist(), strict=True)),
            "final_body_difference_m": float(np.linalg.norm(torso_b - torso_a)),
-           "deploy_overruns": stats.overruns, "genome": args.genome}
+           "deploy_overruns": stats.overruns, "clock": args.clock, "genome": args.genome}
     print(f"joint RMS difference {out['joint_rms_deg']:.2f}° (max {out['joint_max_deg']:.2f}°) "
           f"over {n} ticks; final torso positions {out['final_body_difference_m'] * 100:.1f} cm "
           f"apart")
