@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from calibration.convert import JointConverter, signed32
@@ -92,12 +92,16 @@ def one_joint(zero: int, direction: int, lo: int, hi: int) -> Calibration:
 @settings(max_examples=400, deadline=None)
 @given(zero=st.integers(0, 4095), below=st.integers(10, 1800), above=st.integers(10, 1800),
        direction=st.sampled_from([1, -1]), where=st.floats(-0.05, 1.05))
+@example(zero=1614, below=1614, above=1800, direction=1, where=-0.05)  # a 3 414-tick range
 def test_radians_ticks_round_trip_including_the_wrap(zero, below, above, direction, where):
     """Any angle within the calibrated range (and 5 % past its ends, where a reading
-    can cross 0/4095 on a servo calibrated near the wrap) converts and reads back."""
+    can cross 0/4095 on a servo calibrated near the wrap) converts and reads back.
+
+    A reading is placed on the turn nearest the range's centre, so this holds while the
+    range and its margins span under a turn (here at most 3 600 ticks · 1.1)."""
     lo, hi = max(0, zero - below), min(4095, zero + above)
     conv = JointConverter(one_joint(zero, direction, lo, hi))
-    ticks = lo - 0.05 * (hi - lo) + where * 1.1 * (hi - lo) / 1.1
+    ticks = lo + where * (hi - lo)  # where ∈ [−0.05, 1.05]
     angle = direction * (ticks - zero) / (4096 / (2 * math.pi))
     sent = conv.rad_to_ticks(np.array([angle]))
     back = conv.ticks_to_rad(sent % 4096)  # what a single-turn servo reports
