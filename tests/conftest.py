@@ -6,8 +6,16 @@ import functools
 import os
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# A test run must not pass or fail by the draw: by default every run tries the same
+# examples (cases found while exploring are pinned with @example). HYPOTHESIS_PROFILE=explore
+# draws fresh ones.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @functools.cache
