@@ -181,6 +181,8 @@ class Controller:
         pose = np.where(np.isfinite(pose), pose, self.stance)
         self.start_pose = np.clip(pose, self.lower, self.upper)
         self.cpg.reset(np.array([0.1, 0.0, 0.0, 0.1]))
+        # Both kept: time is the running sum the committed genomes were evolved with
+        # (ticks · dt differs in the last bits, and replays must be bit-exact).
         self.time = 0.0
         self.ticks = 0
         self.parameters = np.tile(self._derive0_col.T, (self.population, 1))
