@@ -27,6 +27,7 @@ class JointConverter:
         self.joint_names = calibration.joint_names
         self.servo_ids = calibration.servo_ids
         self.homing_offsets = tuple(x.homing_offset for x in j)
+        self.position_gains = tuple(x.position_gains for x in j)
         self.zero = np.array([x.zero_ticks for x in j], dtype=float)
         self.direction = np.array([x.direction for x in j], dtype=float)
         self.min_ticks = np.array([x.min_ticks for x in j], dtype=float)

@@ -33,6 +33,9 @@ class JointCalibration:
     min_ticks: int
     max_ticks: int
     homing_offset: int = 0  # written to the servo's EEPROM by the driver
+    # Position P, I, D Gain (control-table units, 0–16383); None: the model's factory
+    # values, so gains another program left behind never carry over into a run.
+    position_gains: tuple[int, int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -50,8 +53,14 @@ class Calibration:
         return tuple(j.servo_id for j in self.joints)
 
     def to_json(self) -> str:
-        d = {"version": self.version, "rig_scale": self.rig_scale,
-             "joints": [asdict(j) for j in self.joints]}
+        joints = []
+        for j in self.joints:
+            row = asdict(j)
+            gains = row.pop("position_gains")
+            if gains is not None:
+                row["position_gains"] = dict(zip("pid", gains, strict=True))
+            joints.append(row)
+        d = {"version": self.version, "rig_scale": self.rig_scale, "joints": joints}
         return json.dumps(d, indent=2) + "\n"
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -140,7 +149,16 @@ def _joint(j: object, field: str, bad) -> JointCalibration:
             not -1_044_479 <= offset <= 1_044_479:
         raise bad(f"{field}.homing_offset", f"must be a whole number within ±1044479, got "
                                             f"{offset!r}")
-    return JointCalibration(**{k: j[k] for k in keys}, homing_offset=offset)
+    gains = j.get("position_gains")
+    if gains is not None:
+        if not isinstance(gains, dict) or set(gains) != {"p", "i", "d"} or any(
+                isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 16383
+                for v in gains.values()):
+            raise bad(f"{field}.position_gains", f"must be {{\"p\": P, \"i\": I, \"d\": D}} "
+                                                 f"with whole numbers 0–16383, got {gains!r}")
+        gains = (gains["p"], gains["i"], gains["d"])
+    return JointCalibration(**{k: j[k] for k in keys}, homing_offset=offset,
+                            position_gains=gains)
 
 
 def calibration_for_model(model: str, servo_model: str = "xl430",

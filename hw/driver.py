@@ -36,6 +36,7 @@ class ServoCalibration(Protocol):
     min_ticks: np.ndarray
     max_ticks: np.ndarray
     homing_offsets: tuple[int, ...]
+    position_gains: tuple[tuple[int, int, int] | None, ...]  # P, I, D; None: factory values
     lower_rad: np.ndarray
     upper_rad: np.ndarray
 
@@ -95,16 +96,21 @@ class DynamixelJoints:
         return self._limits
 
     def configure(self) -> None:
-        """Torque off, then the EEPROM settings a control loop needs, from the calibration."""
+        """Torque off, then the settings a control loop needs, from the calibration: EEPROM
+        (Return Delay Time, mode, Homing Offset, limits), profiles off, position gains."""
         for dxl_id in self.ids:
             self.bus.write(dxl_id, self.models[dxl_id], "torque_enable", 0)
         for k, dxl_id in enumerate(self.ids):
             m = self.models[dxl_id]
+            gains = self.cal.position_gains[k] or tuple(
+                m.items[f"position_{g}_gain"].default for g in "pid")
             for item, value in (("return_delay_time", 0), ("operating_mode", POSITION_MODE),
                                 ("homing_offset", self.cal.homing_offsets[k]),
                                 ("max_position_limit", int(self.cal.max_ticks[k])),
                                 ("min_position_limit", int(self.cal.min_ticks[k])),
                                 ("profile_velocity", 0), ("profile_acceleration", 0),
+                                *zip(("position_p_gain", "position_i_gain", "position_d_gain"),
+                                     gains, strict=True),
                                 ("status_return_level", 2)):
                 self.bus.write(dxl_id, m, item, value)
         self.read()  # the present pose: the slew limit starts from here

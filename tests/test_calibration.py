@@ -53,6 +53,9 @@ def mutate(path: str, value):
     (("joints", 5, "max_ticks"), KeyError, "joints[5].max_ticks: missing"),
     (("rig_scale",), float("nan"), "rig_scale: must be a number"),
     (("joints", 0, "servo_id"), True, "joints[0].servo_id: must be a whole number"),
+    (("joints", 1, "position_gains"), {"p": 900, "i": 0}, "joints[1].position_gains: must be"),
+    (("joints", 1, "position_gains"), {"p": 20000, "i": 0, "d": 0},
+     "joints[1].position_gains: must be"),
 ])
 def test_validation_names_the_file_and_the_field(tmp_path, path, value, needle):
     f = tmp_path / "c.json"
@@ -60,6 +63,17 @@ def test_validation_names_the_file_and_the_field(tmp_path, path, value, needle):
     with pytest.raises(FileFormatError) as e:
         Calibration.load(f)
     assert str(e.value).startswith(str(f)) and needle in str(e.value)
+
+
+def test_position_gains_round_trip_and_default_to_none(tmp_path):
+    d = mutate(("joints", 2, "position_gains"), {"p": 900, "i": 10, "d": 3000})
+    calib = Calibration.from_dict(d)
+    assert calib.joints[2].position_gains == (900, 10, 3000)
+    assert calib.joints[0].position_gains is None  # the servo model's factory values
+    f = tmp_path / "c.json"
+    calib.save(f)
+    assert Calibration.load(f) == calib
+    assert "position_gains" not in json.loads(f.read_text())["joints"][0]
 
 
 def test_missing_joint_and_non_json_are_refused(tmp_path):

@@ -75,6 +75,26 @@ def test_normal_run(rig, genome_file, capsys):
     assert max(moved) > 100  # the legs ramped from straight towards the stance and walked
 
 
+def test_configure_writes_the_calibrated_gains_or_the_factory_values(rig, genome_file, capsys):
+    import dataclasses
+
+    from calibration.record import Calibration
+
+    chain, port, cal = rig()
+    calib = Calibration.load(cal)
+    tuned = dataclasses.replace(calib.joints[1], position_gains=(900, 12, 3000))
+    Calibration((calib.joints[0], tuned, *calib.joints[2:]), calib.rig_scale).save(cal)
+    for s in chain.servos:  # gains another program left behind
+        s.set("position_p_gain", 100)
+        s.set("position_d_gain", 50)
+    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "0.5")
+    assert code == 0 and rep["outcome"] == "completed"
+    gains = {s.dxl_id: tuple(s.get(f"position_{g}_gain") for g in "pid") for s in chain.servos}
+    assert gains[calib.joints[1].servo_id] == (900, 12, 3000)
+    assert all(v == (640, 0, 4000) for k, v in gains.items()  # XL430-W250 factory values
+               if k != calib.joints[1].servo_id)
+
+
 def test_dry_run_never_writes_a_goal(rig, genome_file, capsys):
     chain, port, cal = rig()
     code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "1", "--dry-run")
