@@ -23,6 +23,12 @@ HW_ERROR_NAMES = {0: "input voltage", 2: "overheating", 3: "motor encoder",
                   4: "electrical shock", 5: "overload"}
 
 
+# A status packet from the right servo with fewer parameters than asked for: the SDK
+# takes any status from that ID, so a reply that came in after its timeout (to a write,
+# say) can stand in for the one awaited. It is refused and the read retried.
+SHORT_REPLY = "short_reply"
+
+
 class BusError(TrexError):
     """The bus or a servo did not do what was asked."""
 
@@ -139,7 +145,11 @@ class DynamixelBus:
             self.reset_input()
             data, result, _error = self.ph.readTxRx(self.port, dxl_id, it.address, it.size)
             if result == sdk.COMM_SUCCESS:
-                return int.from_bytes(bytes(data), "little", signed=it.signed)
+                if len(data) == it.size:
+                    return int.from_bytes(bytes(data), "little", signed=it.signed)
+                self.errors[SHORT_REPLY] += 1
+                last = sdk.COMM_RX_CORRUPT
+                continue
             last = result
             self.errors[result_kind(result)] += 1
         raise BusError(f"reading {item} from servo {dxl_id}: {self.ph.getTxRxResult(last)}; "
@@ -153,16 +163,20 @@ class ErrorKeepingSyncRead(sdk.GroupSyncRead):
         super().__init__(port, ph, start_address, data_length)
         self.errors: dict[int, int] = {}
         self.failed_id: int | None = None
+        self.failure_kind: str | None = None  # what the driver counts the failure as
 
     def rxPacket(self):
         self.last_result = False
-        self.failed_id = None
+        self.failed_id = self.failure_kind = None
         result = sdk.COMM_RX_FAIL
         for dxl_id in self.data_dict:
             self.data_dict[dxl_id], result, self.errors[dxl_id] = self.ph.readRx(
                 self.port, dxl_id, self.data_length)
+            if result == sdk.COMM_SUCCESS and len(self.data_dict[dxl_id]) != self.data_length:
+                result, self.failure_kind = sdk.COMM_RX_CORRUPT, SHORT_REPLY
             if result != sdk.COMM_SUCCESS:
                 self.failed_id = dxl_id
+                self.failure_kind = self.failure_kind or result_kind(result)
                 return result
         self.last_result = True
         return result

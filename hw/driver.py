@@ -136,7 +136,7 @@ class DynamixelJoints:
                 self._check_alerts()
                 self._last_state = self._decode()
                 return self._last_state
-            self.bus_errors[result_kind(result)] += 1
+            self.bus_errors[self._reader.failure_kind or result_kind(result)] += 1
         self._failed_cycles += 1
         if self._failed_cycles >= self.options.failed_cycles_to_stop:
             who = self._reader.failed_id

@@ -217,3 +217,53 @@ def test_waiting_for_a_late_reply_sleeps_on_the_port_instead_of_spinning():
     # The SDK alone polls the non-blocking port thousands of times in 25 ms; waiting in
     # select() reads once the reply is there (a few reads: header, then the rest).
     assert 1 <= len(reads) <= 10 and bus.errors == {}
+
+
+class _StaleFirstHandler:
+    """A packet handler whose first reply from each servo is a late write's status packet
+    (no parameters), as a reply that missed its timeout arrives on a real bus."""
+
+    def __init__(self, real):
+        self.real, self.stale = real, set()
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+    def readRx(self, port, dxl_id, length):
+        if dxl_id not in self.stale:
+            self.stale.add(dxl_id)
+            self.real.readRx(port, dxl_id, length)  # consume the real reply
+            return [], 0, 0
+        return self.real.readRx(port, dxl_id, length)
+
+    def readTxRx(self, port, dxl_id, address, length):
+        if dxl_id not in self.stale:
+            self.stale.add(dxl_id)
+            self.real.readTxRx(port, dxl_id, address, length)
+            return [], 0, 0
+        return self.real.readTxRx(port, dxl_id, address, length)
+
+
+def test_a_late_reply_from_the_right_servo_is_not_taken_for_the_awaited_one():
+    import dynamixel_sdk as sdk
+
+    from hw.bus import SHORT_REPLY, DynamixelBus, ErrorKeepingSyncRead
+
+    chain = VirtualChain({1: MODELS["xl430"], 2: MODELS["xl430"]})
+    with VirtualBus(chain) as vbus:
+        bus = DynamixelBus(vbus.path)
+        bus.open()
+        try:
+            bus.ph = _StaleFirstHandler(bus.ph)
+            assert bus.read(1, MODELS["xl430"], "present_position") == 2048  # retried
+            assert bus.errors == {SHORT_REPLY: 1}
+            reader = ErrorKeepingSyncRead(bus.port, bus.ph, 126, 10)
+            for i in (1, 2):
+                reader.addParam(i)
+            assert reader.txRxPacket() == sdk.COMM_RX_CORRUPT  # servo 2's first is stale
+            assert reader.failed_id == 2 and reader.failure_kind == SHORT_REPLY
+            bus.reset_input()
+            assert reader.txRxPacket() == sdk.COMM_SUCCESS
+            assert reader.getData(2, 132, 4) == 2048
+        finally:
+            bus.close()
