@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import select
+import time
 from collections import Counter
 
 import dynamixel_sdk as sdk
@@ -53,8 +54,13 @@ class WaitingPortHandler(sdk.PortHandler):
     measured against the virtual chain, it delayed the kernel's delivery of tty bytes so
     that 2 % of Sync Reads took 3–6 ms instead of 0.5 ms. Waiting in select() on the
     port's descriptor, bounded by the same packet timeout, returns as soon as a byte
-    arrives and lets everything else run meanwhile.
+    arrives and lets everything else run meanwhile. Packet timeouts run on the monotonic
+    clock.
     """
+
+    def getCurrentTime(self) -> float:
+        # The SDK times packets on time.time(), which an NTP step moves; in ms, as it expects.
+        return time.monotonic() * 1000.0
 
     def readPort(self, length: int) -> bytes:
         if self.ser.in_waiting == 0:

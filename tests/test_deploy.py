@@ -267,3 +267,25 @@ def test_a_late_reply_from_the_right_servo_is_not_taken_for_the_awaited_one():
             assert reader.getData(2, 132, 4) == 2048
         finally:
             bus.close()
+
+
+def test_packet_timeouts_ignore_a_wall_clock_step(monkeypatch):
+    import time
+    import types
+
+    import dynamixel_sdk.port_handler as sdk_port
+
+    from hw.bus import DynamixelBus
+
+    jumps = iter(range(0, 10**9, 3600))  # every reading of the wall clock: an hour later
+    stepping = types.SimpleNamespace(time=lambda: time.time() + next(jumps))
+    monkeypatch.setattr(sdk_port, "time", stepping)
+    chain = VirtualChain({1: MODELS["xl430"]})
+    with VirtualBus(chain) as vbus:
+        bus = DynamixelBus(vbus.path)
+        bus.open()
+        try:
+            assert bus.read(1, MODELS["xl430"], "present_position") == 2048
+        finally:
+            bus.close()
+    assert bus.errors == {}
