@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -57,6 +58,20 @@ def deploy(capsys, port, genome, calibration, *extra):
                  str(calibration), "--json", *extra])
     captured = capsys.readouterr()
     return code, json.loads(captured.out.strip().splitlines()[-1]), captured.err
+
+
+@contextlib.contextmanager
+def open_bus(chain: VirtualChain):
+    """Our DynamixelBus (dynamixel-sdk underneath) opened on a virtual chain's pty."""
+    from hw.bus import DynamixelBus
+
+    with VirtualBus(chain) as vbus:
+        bus = DynamixelBus(vbus.path)
+        bus.open()
+        try:
+            yield bus
+        finally:
+            bus.close()
 
 
 def test_normal_run(rig, genome_file, capsys):
@@ -201,19 +216,12 @@ def test_genome_for_other_joints_is_refused_before_torque(rig, tmp_path, capsys)
 
 
 def test_waiting_for_a_late_reply_sleeps_on_the_port_instead_of_spinning():
-    from hw.bus import DynamixelBus
-
     chain = VirtualChain({1: MODELS["xl430"]}, faults=FaultInjector(parse_faults("delay=25")))
-    with VirtualBus(chain) as vbus:
-        bus = DynamixelBus(vbus.path)
-        bus.open()
-        try:
-            ser, reads = bus.port.ser, []
-            original = ser.read
-            ser.read = lambda n: reads.append(n) or original(n)
-            assert bus.read(1, MODELS["xl430"], "present_position") == 2048
-        finally:
-            bus.close()
+    with open_bus(chain) as bus:
+        ser, reads = bus.port.ser, []
+        original = ser.read
+        ser.read = lambda n: reads.append(n) or original(n)
+        assert bus.read(1, MODELS["xl430"], "present_position") == 2048
     # The SDK alone polls the non-blocking port thousands of times in 25 ms; waiting in
     # select() reads once the reply is there (a few reads: header, then the rest).
     assert 1 <= len(reads) <= 10 and bus.errors == {}
@@ -247,26 +255,20 @@ class _StaleFirstHandler:
 def test_a_late_reply_from_the_right_servo_is_not_taken_for_the_awaited_one():
     import dynamixel_sdk as sdk
 
-    from hw.bus import SHORT_REPLY, DynamixelBus, ErrorKeepingSyncRead
+    from hw.bus import SHORT_REPLY, ErrorKeepingSyncRead
 
-    chain = VirtualChain({1: MODELS["xl430"], 2: MODELS["xl430"]})
-    with VirtualBus(chain) as vbus:
-        bus = DynamixelBus(vbus.path)
-        bus.open()
-        try:
-            bus.ph = _StaleFirstHandler(bus.ph)
-            assert bus.read(1, MODELS["xl430"], "present_position") == 2048  # retried
-            assert bus.errors == {SHORT_REPLY: 1}
-            reader = ErrorKeepingSyncRead(bus.port, bus.ph, 126, 10)
-            for i in (1, 2):
-                reader.addParam(i)
-            assert reader.txRxPacket() == sdk.COMM_RX_CORRUPT  # servo 2's first is stale
-            assert reader.failed_id == 2 and reader.failure_kind == SHORT_REPLY
-            bus.reset_input()
-            assert reader.txRxPacket() == sdk.COMM_SUCCESS
-            assert reader.getData(2, 132, 4) == 2048
-        finally:
-            bus.close()
+    with open_bus(VirtualChain({1: MODELS["xl430"], 2: MODELS["xl430"]})) as bus:
+        bus.ph = _StaleFirstHandler(bus.ph)
+        assert bus.read(1, MODELS["xl430"], "present_position") == 2048  # retried
+        assert bus.errors == {SHORT_REPLY: 1}
+        reader = ErrorKeepingSyncRead(bus.port, bus.ph, 126, 10)
+        for i in (1, 2):
+            reader.addParam(i)
+        assert reader.txRxPacket() == sdk.COMM_RX_CORRUPT  # servo 2's first is stale
+        assert reader.failed_id == 2 and reader.failure_kind == SHORT_REPLY
+        bus.reset_input()
+        assert reader.txRxPacket() == sdk.COMM_SUCCESS
+        assert reader.getData(2, 132, 4) == 2048
 
 
 def test_packet_timeouts_ignore_a_wall_clock_step(monkeypatch):
@@ -275,17 +277,9 @@ def test_packet_timeouts_ignore_a_wall_clock_step(monkeypatch):
 
     import dynamixel_sdk.port_handler as sdk_port
 
-    from hw.bus import DynamixelBus
-
     jumps = iter(range(0, 10**9, 3600))  # every reading of the wall clock: an hour later
     stepping = types.SimpleNamespace(time=lambda: time.time() + next(jumps))
     monkeypatch.setattr(sdk_port, "time", stepping)
-    chain = VirtualChain({1: MODELS["xl430"]})
-    with VirtualBus(chain) as vbus:
-        bus = DynamixelBus(vbus.path)
-        bus.open()
-        try:
-            assert bus.read(1, MODELS["xl430"], "present_position") == 2048
-        finally:
-            bus.close()
+    with open_bus(VirtualChain({1: MODELS["xl430"]})) as bus:
+        assert bus.read(1, MODELS["xl430"], "present_position") == 2048
     assert bus.errors == {}
