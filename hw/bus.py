@@ -178,11 +178,11 @@ class ErrorKeepingSyncRead(sdk.GroupSyncRead):
         for dxl_id in self.data_dict:
             self.data_dict[dxl_id], result, self.errors[dxl_id] = self.ph.readRx(
                 self.port, dxl_id, self.data_length)
-            if result == sdk.COMM_SUCCESS and len(self.data_dict[dxl_id]) != self.data_length:
-                result, self.failure_kind = sdk.COMM_RX_CORRUPT, SHORT_REPLY
             if result != sdk.COMM_SUCCESS:
-                self.failed_id = dxl_id
-                self.failure_kind = self.failure_kind or result_kind(result)
+                self.failed_id, self.failure_kind = dxl_id, result_kind(result)
                 return result
+            if len(self.data_dict[dxl_id]) != self.data_length:
+                self.failed_id, self.failure_kind = dxl_id, SHORT_REPLY
+                return sdk.COMM_RX_CORRUPT
         self.last_result = True
         return result

@@ -13,6 +13,7 @@ import json
 import math
 import sys
 import threading
+import time
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -83,7 +84,7 @@ def deployed(built, vec, brain, calib, ticks: int, max_speed: float, clock: str 
 
     loop_clock = LoopClock() if clock == "loop" else None
     chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints},
-                         **({"clock": loop_clock} if loop_clock else {}))
+                         clock=loop_clock or time.monotonic)
     twin = attach_twin(chain, calib, built)
     # The host loop and the virtual servos' thread share this process's GIL; a short
     # switch interval hands it over within 0.1 ms instead of Python's default 5 ms.
