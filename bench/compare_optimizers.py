@@ -2,8 +2,9 @@
 
     python bench/compare_optimizers.py [--model tail] [--seeds 1 2 3] [--out results/comparison]
 
-Runs `trex evolve` for each optimiser and seed (two runs at a time, one worker each),
-replays each best genome, and writes `comparison.json` and `comparison.md` into --out:
+Calls `trex.evolve` for each optimiser and seed (two runs at a time, in two processes,
+one worker each), `trex.replay` on each best genome, and writes `comparison.json` and
+`comparison.md` into --out:
 median best E, and how many runs reach the destination upright (closest eye within
 1.5 m of it, never fallen, still in the height band at the end).
 """
@@ -14,16 +15,18 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
-import sys
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+import trex
 
 REACH_M = 1.5
 
 
-def run(cmd: list[str]) -> None:
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+def run(job: tuple[str, int, Path, dict]) -> int:
+    _opt, _seed, folder, config = job
+    return trex.evolve(config, out=folder, resume=(folder / "checkpoint.npz").exists()
+                       ).evaluations
 
 
 def main() -> None:
@@ -38,26 +41,17 @@ def main() -> None:
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    trex = [sys.executable, "-m", "calibration.cli"]
     jobs = []
     for opt, gens in (("rex", args.rex_generations), ("cmaes", args.cmaes_generations)):
         for seed in args.seeds:
-            d = out / f"{opt}-seed{seed}"
-            flags = ["--model", args.model, "--population", str(args.population), "--steps",
-                     str(args.steps), "--generations", str(gens), "--seed", str(seed),
-                     "--optimizer", opt, "--workers", "1", "--out", str(d)]
-            if (d / "checkpoint.npz").exists():
-                flags.append("--resume")
-            jobs.append((opt, seed, d, [*trex, "evolve", *flags]))
-    with ThreadPoolExecutor(max(1, os.cpu_count() or 1)) as pool:
-        list(pool.map(lambda j: run(j[3]), jobs))
+            config = {"model": args.model, "population": args.population, "steps": args.steps,
+                      "generations": gens, "seed": seed, "optimizer": opt, "workers": 1}
+            jobs.append((opt, seed, out / f"{opt}-seed{seed}", config))
+    with ProcessPoolExecutor(max(1, os.cpu_count() or 1)) as pool:
+        evaluations_per_run = list(pool.map(run, jobs))
     rows = []
-    for opt, seed, d, _ in jobs:
-        rep = json.loads(subprocess.run([*trex, "replay", str(d / "best.npz"), "--json"],
-                                        check=True, capture_output=True, text=True)
-                         .stdout.strip().splitlines()[-1])
-        history = (d / "history.csv").read_text().strip().splitlines()
-        evaluations = int(history[-1].split(",")[5])
+    for (opt, seed, d, _), evaluations in zip(jobs, evaluations_per_run, strict=True):
+        rep = trex.replay(d / "best.npz").to_dict()
         reached = (rep["min_eye_distance_m"] <= REACH_M and not rep["fell"])
         rows.append({"optimizer": opt, "seed": seed, "best_fitness": rep["fitness"],
                      "evaluations": evaluations, "reached_upright": reached,

@@ -30,10 +30,8 @@ import numpy as np
 from mujoco import rollout
 
 from controller.brain import BrainConfig
-from controller.fitness import FitnessAccumulator
 from controller.genome import N_GENES
-from controller.observation import eye_geometry
-from sim.body import SimJoints, SimSensors, SimWorld
+from sim.body import SimWorld
 from sim.evaluator import STATE_SPEC, EpisodeSpec, PopulationEvaluator
 from sim.variants import build_variant
 
@@ -94,24 +92,14 @@ def main() -> None:
     ratios = [e / w for e, w in zip(evals, raws, strict=True)]
 
     # 3. the obvious per-individual Python loop
-    world = SimWorld(built)
-    joints, sensors = SimJoints(world, lockstep=True), SimSensors(world)
-    from controller.brain import Controller
-    from controller.fitness import FitnessSpec
+    from sim.single_body import SingleBody
 
-    fspec = FitnessSpec(built.morphology.fitness_weights, built.height_band_m)
+    world = SimWorld(built)
     k = min(args.loop_individuals, P)
     t = time.perf_counter()
     for i in range(k):
         world.reset()
-        ctl = Controller(genomes[i], BrainConfig(), joints.joint_names, joints.limits,
-                         world.data.ctrl.copy())
-        ctl.reset(joints.read().positions)
-        acc = FitnessAccumulator(fspec, 1)
-        for _ in range(args.steps):
-            body = sensors.body_state()
-            acc.add(eye_geometry(body), body)
-            joints.command(ctl.tick(body, joints.read().positions)[0])
+        SingleBody(world, genomes[i], BrainConfig()).run(args.steps)
     t_loop = time.perf_counter() - t
     steps_loop = k * args.steps * nsub
 

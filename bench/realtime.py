@@ -29,7 +29,7 @@ def main() -> None:
     ap.add_argument("--ticks", type=int, default=10_000)
     ap.add_argument("--genome", default="results/tail/best.npz")
     args = ap.parse_args()
-    trex = [sys.executable, "-m", "calibration.cli"]
+    trex = [sys.executable, "-m", "trex.cli"]
     with tempfile.TemporaryDirectory() as tmp:
         cal = Path(tmp) / "rig.json"
         emu = subprocess.Popen([*trex, "emulate", "--model", "tail", "--write-calibration",

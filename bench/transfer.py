@@ -18,7 +18,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from calibration.scaling import adapt_brain, time_factor
 from controller import genome as genome_io
-from sim.evolve import brain_from_dict
+from controller.brain import brain_from_dict
 from sim.replay import replay, report
 from sim.variants import build_variant
 

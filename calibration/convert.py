@@ -12,8 +12,11 @@ import math
 import numpy as np
 
 from calibration.record import Calibration
-from hw.control_table import TICKS_PER_TURN, VELOCITY_UNIT_RPM
 
+# The X-series encoder and velocity unit (e-Manual); `calibration` is a leaf and does not
+# import `hw`, so tests/test_calibration.py checks these against hw.control_table.
+TICKS_PER_TURN = 4096
+VELOCITY_UNIT_RPM = 0.229
 TICKS_PER_RAD = TICKS_PER_TURN / (2.0 * math.pi)
 VELOCITY_UNITS_PER_RAD_S = 60.0 / (2.0 * math.pi) / VELOCITY_UNIT_RPM
 

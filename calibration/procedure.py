@@ -6,18 +6,20 @@
    toes up), Enter; then to its negative end, Enter. The sign of the positive end gives
    the direction; the extremes seen while moving (shown live) give the limits, less a
    small margin so a goal never presses the mechanical stop.
-4. With `write_eeprom`, Homing Offset moves each zero to 2048 and the limits go into the
-   servos' Min/Max Position Limit; the file then records the shifted values.
+4. With `write_eeprom`, Homing Offset moves each zero to 2048 and the file records the
+   shifted values; `store_in_eeprom` then writes the offsets and the limits (Min/Max
+   Position Limit) into the servos, once the file is safely saved.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
+from typing import Protocol
 
 from calibration.prompts import Prompts
 from calibration.record import DEFAULT_RIG_SCALE, Calibration, JointCalibration
 from controller.errors import TrexError
-from hw.bus import DynamixelBus
 
 MARGIN_TICKS = 10
 MIN_TRAVEL_TICKS = 40  # a joint must move at least this far (~3.5°) at each end
@@ -29,7 +31,22 @@ class CalibrationError(TrexError):
     pass
 
 
-def run_procedure(bus: DynamixelBus, joints: list[str], ids: list[int], prompts: Prompts,
+class ServoModelName(Protocol):
+    @property
+    def name(self) -> str: ...
+
+
+class ServoBus(Protocol):
+    """What the procedure needs of a servo bus (hw.bus.DynamixelBus is one)."""
+
+    def ping_all(self, ids: list[int]) -> Mapping[int, ServoModelName]: ...
+
+    def read(self, dxl_id: int, model, item: str) -> int: ...
+
+    def write(self, dxl_id: int, model, item: str, value: int) -> None: ...
+
+
+def run_procedure(bus: ServoBus, joints: list[str], ids: list[int], prompts: Prompts,
                   write_eeprom: bool = False, rig_scale: float = DEFAULT_RIG_SCALE
                   ) -> Calibration:
     models = bus.ping_all(ids)
@@ -74,17 +91,25 @@ def run_procedure(bus: DynamixelBus, joints: list[str], ids: list[int], prompts:
     # Through the file format's own validation, so what is written is what loads.
     calib = Calibration.from_dict(json.loads(Calibration(tuple(result), rig_scale).to_json()),
                                   "the new calibration")
-    if write_eeprom:
-        for j in calib.joints:
-            m = models[j.servo_id]
-            bus.write(j.servo_id, m, "homing_offset", j.homing_offset)
-            bus.write(j.servo_id, m, "max_position_limit", j.max_ticks)
-            bus.write(j.servo_id, m, "min_position_limit", j.min_ticks)
     prompts.say("Calibration complete.")
     return calib
 
 
-def check_against_servos(calib: Calibration, bus: DynamixelBus, where: str) -> list[str]:
+def store_in_eeprom(calib: Calibration, bus: ServoBus) -> None:
+    """Homing Offset and Min/Max Position Limit of every joint into its servo's EEPROM.
+
+    Called only once the calibration file is saved, so offsets on the servos are always
+    recorded somewhere (the procedure measured with Homing Offset 0).
+    """
+    models = bus.ping_all(list(calib.servo_ids))
+    for j in calib.joints:
+        m = models[j.servo_id]
+        bus.write(j.servo_id, m, "homing_offset", j.homing_offset)
+        bus.write(j.servo_id, m, "max_position_limit", j.max_ticks)
+        bus.write(j.servo_id, m, "min_position_limit", j.min_ticks)
+
+
+def check_against_servos(calib: Calibration, bus: ServoBus, where: str) -> list[str]:
     """Problems between a calibration and the servos on the bus (empty: all good)."""
     problems = []
     models = bus.ping_all(list(calib.servo_ids))

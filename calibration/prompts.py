@@ -28,8 +28,11 @@ class TerminalPrompts:
     def wait(self, text: str, live: Callable[[], str] | None = None) -> None:
         print(f"{text} [Enter]", file=self.stream, flush=True)
         done = threading.Event()
-        reader = threading.Thread(target=lambda: (sys.stdin.readline(), done.set()),
-                                  daemon=True)
+        def read_line() -> None:
+            sys.stdin.readline()
+            done.set()
+
+        reader = threading.Thread(target=read_line, daemon=True)
         reader.start()
         while not done.wait(self.refresh_s):
             if live is not None:

@@ -16,11 +16,12 @@ from dataclasses import asdict, dataclass
 
 from controller.atomic import write_text_atomic
 from controller.errors import FileFormatError
-from hw.control_table import MODELS
 
 VERSION = 1
 DEFAULT_RIG_SCALE = 1.0 / 20.0  # 1:20 with XL430-W250 servos (docs/calibration.md)
 POSITION_RANGE = (0, 4095)  # single-turn position mode
+# The servo models a calibration may name (hw.control_table.MODELS; a test keeps them equal).
+SERVO_MODELS = ("xl430", "xm430")
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,13 @@ class Calibration:
         except FileNotFoundError:
             raise FileFormatError(f"{where}: no such calibration file; make one with "
                                   f"'trex calibrate --port PORT --out {where}'") from None
+        except IsADirectoryError:
+            raise FileFormatError(f"{where}: is a folder, not a calibration file") from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
             raise FileFormatError(f"{where}: not a JSON calibration file ({e})") from None
+        except RecursionError:
+            raise FileFormatError(f"{where}: nested too deeply to be a calibration file"
+                                  ) from None
         return cls.from_dict(raw, where)
 
     @classmethod
@@ -86,6 +92,9 @@ class Calibration:
 
         if not isinstance(raw, dict):
             raise bad("(top level)", "expected a JSON object")
+        unknown = sorted(set(raw) - {"version", "rig_scale", "joints"})
+        if unknown:
+            raise bad(unknown[0], "unknown field (known: version, rig_scale, joints)")
         version = raw.get("version")
         if version != VERSION:
             raise bad("version", f"{version!r} is not a calibration version this trex-gait "
@@ -124,15 +133,18 @@ def _joint(j: object, field: str, bad) -> JointCalibration:
     for k in keys:
         if k not in j:
             raise bad(f"{field}.{k}", "missing")
+    unknown = sorted(set(j) - {*keys, "homing_offset", "position_gains"})
+    if unknown:
+        raise bad(f"{field}.{unknown[0]}", "unknown field")
     if not isinstance(j["joint"], str) or not j["joint"]:
         raise bad(f"{field}.joint", f"must be a joint name, got {j['joint']!r}")
     for k in ("servo_id", "zero_ticks", "direction", "min_ticks", "max_ticks"):
         v = j[k]
         if isinstance(v, bool) or not isinstance(v, int):
             raise bad(f"{field}.{k}", f"must be a whole number, got {v!r}")
-    if j["servo_model"] not in MODELS:
+    if not isinstance(j["servo_model"], str) or j["servo_model"] not in SERVO_MODELS:
         raise bad(f"{field}.servo_model", f"{j['servo_model']!r} is not one of "
-                                          f"{', '.join(MODELS)}")
+                                          f"{', '.join(SERVO_MODELS)}")
     if not 0 <= j["servo_id"] <= 252:
         raise bad(f"{field}.servo_id", f"must be 0–252, got {j['servo_id']}")
     if j["direction"] not in (1, -1):
@@ -144,6 +156,10 @@ def _joint(j: object, field: str, bad) -> JointCalibration:
     if j["min_ticks"] >= j["max_ticks"]:
         raise bad(f"{field}.min_ticks", f"min {j['min_ticks']} must be below max "
                                         f"{j['max_ticks']}")
+    if not j["min_ticks"] <= j["zero_ticks"] <= j["max_ticks"]:
+        raise bad(f"{field}.zero_ticks", f"{j['zero_ticks']} lies outside the joint's own "
+                                         f"limits {j['min_ticks']}–{j['max_ticks']}; the zero "
+                                         f"pose must be reachable")
     offset = j.get("homing_offset", 0)
     if isinstance(offset, bool) or not isinstance(offset, int) or \
             not -1_044_479 <= offset <= 1_044_479:
@@ -161,20 +177,18 @@ def _joint(j: object, field: str, bad) -> JointCalibration:
                             position_gains=gains)
 
 
-def calibration_for_model(model: str, servo_model: str = "xl430",
-                          rig_scale: float = DEFAULT_RIG_SCALE) -> Calibration:
-    """One servo per actuated joint (IDs 1..n), zero at 2048, right leg mirrored.
+def calibration_for_joints(ranges: dict[str, tuple[float, float]], servo_model: str = "xl430",
+                           rig_scale: float = DEFAULT_RIG_SCALE) -> Calibration:
+    """One servo per joint (IDs 1..n in `ranges`' order), zero at 2048, right leg mirrored.
 
-    The range is the model's joint range in ticks. This is what `trex emulate --model`
-    builds its virtual servos from, so the file it writes matches them exactly.
+    Each joint's range (rad) becomes its range in ticks. `trex.calibration_for_model`
+    feeds it a model's joints; `trex emulate --model` builds its virtual servos from the
+    result, so the file it writes matches them exactly.
     """
     from calibration.convert import TICKS_PER_RAD
-    from sim.variants import build_variant
 
-    built = build_variant("tail" if model == "rig" else model)
     joints = []
-    for i, name in enumerate(built.joint_names):
-        lo, hi = built.model.joint(name).range
+    for i, (name, (lo, hi)) in enumerate(ranges.items()):
         direction = -1 if name.startswith("right_") else 1
         a, b = sorted(2048 + direction * x * TICKS_PER_RAD for x in (lo, hi))
         joints.append(JointCalibration(name, i + 1, servo_model, 2048, direction,

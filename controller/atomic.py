@@ -49,3 +49,28 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def check_writable(path: str | os.PathLike[str], parameter: str = "path",
+                   suffixes: tuple[str, ...] | None = None) -> None:
+    """Refuse, before any work, a path that cannot be written (or has the wrong extension).
+
+    Tries what `atomic_path` will do: create and remove a temp file in the folder.
+    """
+    target = Path(path)
+    if not str(path) or target.name in ("", ".", ".."):
+        raise TrexError(f"{parameter} {str(path)!r}: give a file name")
+    if suffixes is not None and target.suffix.lower() not in suffixes:
+        raise TrexError(f"{parameter} {str(path)!r}: the file name must end in "
+                        f"{' or '.join(suffixes)}")
+    if target.is_dir():
+        raise TrexError(f"{parameter} {target}: is a folder; give a file name")
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise TrexError(f"{parameter} {target}: folder {directory} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=directory)
+    except OSError as e:
+        raise TrexError(f"{parameter} {target}: cannot write there ({e.strerror})") from None
+    os.close(fd)
+    os.unlink(tmp)

@@ -17,7 +17,8 @@ One `Controller` ticks P genomes at once (P = 1 for a single body). Per tick:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -68,6 +69,23 @@ class BrainConfig:
     distance_scale_m: float = DISTANCE_NORM_M  # the start distance; 15·scale on the rig
 
     def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("outputs", "ranges"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"brain.{f.name} must be a finite number, got {v!r}")
+        for name in ("t_r", "t_a", "temperature", "dt", "distance_scale_m"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"brain.{name} must be above 0, got {getattr(self, name)}")
+        if self.dt > 1.0 or self.ramp_s < 0:
+            raise ConfigError(f"brain.dt must be in (0, 1] s and brain.ramp_s ≥ 0, got "
+                              f"{self.dt} and {self.ramp_s}")
+        for name, r in self.ranges.items():
+            lo, hi = r
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ConfigError(f"brain.ranges.{name} must be two finite numbers, low < "
+                                  f"high, got {list(r)}")
         if len(self.outputs) != 4 or len(set(self.outputs)) != 4:
             raise ConfigError(f"outputs must name 4 distinct parameters, got {self.outputs}")
         for name in (*self.outputs, *self.ranges):
@@ -89,6 +107,44 @@ class BrainConfig:
 
     def max_rate_scale(self) -> float:
         return self.range("rate_scale")[1] if "rate_scale" in self.outputs else 1.0
+
+
+def brain_to_dict(b: BrainConfig) -> dict:
+    """The brain as plain JSON/TOML data (what genome files and run configs hold)."""
+    d = asdict(b)
+    d["outputs"] = list(d["outputs"])
+    d["ranges"] = {k: list(v) for k, v in d["ranges"].items()}
+    return d
+
+
+def brain_from_dict(d: object, where: str = "brain") -> BrainConfig:
+    """A BrainConfig from data a file held; every field checked, one message on failure."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where} must be a table of brain settings, got {type(d).__name__}")
+    known = {f.name for f in fields(BrainConfig)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ConfigError(f"{where}: unknown field {unknown[0]!r}; known: "
+                          f"{', '.join(sorted(known))}")
+    d = dict(d)
+    outputs = d.get("outputs", BrainConfig().outputs)
+    if not isinstance(outputs, list | tuple) or not all(isinstance(o, str) for o in outputs):
+        raise ConfigError(f"{where}.outputs must be a list of 4 parameter names, got {outputs!r}")
+    d["outputs"] = tuple(outputs)
+    ranges = d.get("ranges", {})
+    if not isinstance(ranges, dict):
+        raise ConfigError(f"{where}.ranges must be a table name = [low, high], got {ranges!r}")
+    parsed: dict[str, tuple[float, float]] = {}
+    for k, v in ranges.items():
+        if not (isinstance(v, list | tuple) and len(v) == 2 and all(
+                isinstance(x, int | float) and not isinstance(x, bool) for x in v)):
+            raise ConfigError(f"{where}.ranges.{k} must be [low, high], got {v!r}")
+        parsed[str(k)] = (float(v[0]), float(v[1]))
+    d["ranges"] = parsed
+    try:
+        return BrainConfig(**d)
+    except ConfigError as e:
+        raise ConfigError(str(e).replace("brain.", f"{where}.", 1)) from None
 
 
 def joint_roles(joint_names: tuple[str, ...]) -> dict[str, int]:
@@ -222,12 +278,13 @@ class Controller:
         pt = np.matmul(self._derive_t, self._ann_out, out=f[4:])  # parameters and the 1
         p = pt.T
         self.parameters = p[:P, : len(_COLUMNS)]
-        fb = 0.0
+        fb: float | np.ndarray = 0.0
         if self.config.feedback_gain:
             # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.
             hips = x[:, 4:6] - self.stance[self._hips]
             fb = self._feedback
-            fb[:P] = self.config.feedback_gain * np.repeat(hips, 2, axis=1) * [1, -1, 1, -1]
+            self._feedback[:P] = (self.config.feedback_gain * np.repeat(hips, 2, axis=1)
+                                  * [1, -1, 1, -1])
         self.cpg.step(CpgInputs(
             tonic=p[:, :4], feedback=fb, rate_scale=p[:, _RATE:_RATE + 1],
             fatigue=p[:, _FATIGUE:_FATIGUE + 1] if self._per_row_fatigue else None))

@@ -97,6 +97,34 @@ def save(path: str | os.PathLike[str], vector: np.ndarray, meta: GenomeMeta) -> 
         np.savez(f, genome=vec, meta=np.array(json.dumps(asdict(meta))))
 
 
+def _meta(d: object, where: str) -> GenomeMeta:
+    """Genome metadata, every field's type checked (a file is data, not trusted code)."""
+    if not isinstance(d, dict):
+        raise GenomeError(f"{where}: metadata must be a JSON object, got {type(d).__name__}")
+    known = {f for f in GenomeMeta.__dataclass_fields__}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise GenomeError(f"{where}: metadata field {unknown[0]!r} is unknown")
+    for key in ("model", "joint_names"):
+        if key not in d:
+            raise GenomeError(f"{where}: metadata lacks {key!r}")
+    if not isinstance(d["model"], str) or not d["model"]:
+        raise GenomeError(f"{where}: metadata model must be a model name, got {d['model']!r}")
+    names = d["joint_names"]
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise GenomeError(f"{where}: metadata joint_names must be a list of names")
+    if not isinstance(d.get("extra", {}), dict):
+        raise GenomeError(f"{where}: metadata extra must be a JSON object")
+    v = d.get("layout_version", LAYOUT_VERSION)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise GenomeError(f"{where}: metadata layout_version must be a whole number, got {v!r}")
+    for key in ("fitness", "seed"):
+        x = d.get(key)
+        if x is not None and (isinstance(x, bool) or not isinstance(x, int | float)):
+            raise GenomeError(f"{where}: metadata {key} must be a number or null, got {x!r}")
+    return GenomeMeta(**d)
+
+
 def load(
     path: str | os.PathLike[str],
     model: str | None = None,
@@ -104,24 +132,38 @@ def load(
 ) -> tuple[np.ndarray, GenomeMeta]:
     """Read and validate a genome file; refuse one meant for another model or joints."""
     where = str(path)
+    if os.path.isdir(path):
+        raise GenomeError(f"{where}: is a folder, not a genome file (a run folder holds "
+                          f"best.npz)")
     if not os.path.isfile(path):
         raise GenomeError(f"{where}: no such genome file")
     try:
         with np.load(path, allow_pickle=False) as z:
-            vec = np.asarray(z["genome"], dtype=float)
+            if not hasattr(z, "files") or not {"genome", "meta"} <= set(z.files):
+                raise GenomeError(f"{where}: not a trex-gait genome file (an .npz with "
+                                  f"'genome' and 'meta' arrays)")
+            raw = z["genome"]
             meta_dict = json.loads(str(z["meta"]))
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as e:
-        raise GenomeError(f"{where}: not a trex-gait genome file ({e})") from None
-    try:
-        meta = GenomeMeta(**meta_dict)
-    except TypeError as e:
-        raise GenomeError(f"{where}: metadata is malformed ({e})") from None
+    except GenomeError:
+        raise
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError,
+            RecursionError) as e:
+        why = "empty file" if os.path.getsize(path) == 0 else type(e).__name__
+        raise GenomeError(f"{where}: not a trex-gait genome file ({why})") from None
+    if not np.issubdtype(raw.dtype, np.integer) and not np.issubdtype(raw.dtype, np.floating):
+        raise GenomeError(f"{where}: genes must be real numbers, got dtype {raw.dtype}")
+    vec = np.asarray(raw, dtype=float)
+    meta = _meta(meta_dict, where)
     if meta.layout_version != LAYOUT_VERSION:
         raise GenomeError(
             f"{where}: layout version {meta.layout_version}, this trex-gait reads "
             f"version {LAYOUT_VERSION}"
         )
     check_vector(vec.reshape(1, -1) if vec.ndim == 1 else vec, where)
+    if np.any(np.abs(vec) > GENE_BOUND):
+        bad = int(np.argmax(np.abs(vec.reshape(-1)) > GENE_BOUND))
+        raise GenomeError(f"{where}: gene {bad} = {vec.reshape(-1)[bad]:g} lies outside "
+                          f"±{GENE_BOUND:g}, the genome's range")
     if model is not None and meta.model != model:
         raise GenomeError(f"{where}: genome was evolved for model {meta.model!r}, not {model!r}")
     if joint_names is not None and list(joint_names) != list(meta.joint_names):

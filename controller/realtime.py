@@ -42,6 +42,7 @@ class LoopStats:
     lateness_s: list[float] = field(default_factory=list)  # tick start − deadline
     compute_s: list[float] = field(default_factory=list)  # time inside the step
     overrun_log: list[Overrun] = field(default_factory=list)
+    interrupted: bool = False  # Ctrl-C (or a signal raised as KeyboardInterrupt) ended it
 
     def summary(self) -> dict[str, float | int]:
         def pct(values, q):
@@ -59,6 +60,12 @@ class LoopStats:
 
 
 class RealtimeLoop:
+    """Calls a step once per period on absolute deadlines (sleep, then spin the rest).
+
+    The clock and sleep are injectable, so tests run it on a fake clock; an overrun is
+    logged and skipped over (never a burst of catch-up ticks).
+    """
+
     def __init__(self, period_s: float = 1 / 60, spin_s: float = 0.001,
                  clock: Callable[[], float] = time.perf_counter,
                  sleep: Callable[[float], None] = time.sleep):
@@ -99,7 +106,7 @@ class RealtimeLoop:
                                 k - 1, late * 1e3, missed)
                     k += missed
         except KeyboardInterrupt:
-            pass
+            stats.interrupted = True  # the caller reports "interrupted", never "completed"
         return stats
 
     def _wait_until(self, deadline: float) -> None:

@@ -8,8 +8,12 @@ background thread reads, so the 60 Hz tick never waits on it.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import threading
+import tty
+from collections.abc import Callable
 
 import numpy as np
 
@@ -60,3 +64,36 @@ class BodyLink:
 
     def close(self) -> None:
         self._reader.close()
+
+
+class BodyStream:
+    """The writer side: a pty that carries `sample()` at 60 Hz, newest line first.
+
+    `trex emulate --plant twin` serves the twin's body state this way; `BodyLink` on the
+    deploy side reads it. A reader that falls behind loses lines, never stalls the writer.
+    """
+
+    def __init__(self, sample: Callable[[], BodyState], period_s: float = 1 / 60):
+        self._sample, self._period = sample, period_s
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self._slave)
+        self.lines = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="body-stream", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._period):
+            line = encode_body(self._sample())
+            with contextlib.suppress(OSError):  # nobody reading (buffer full): drop it
+                os.write(self.master, line)
+                self.lines += 1
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        for fd in (self.master, self._slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)

@@ -6,12 +6,18 @@ where, and the usual causes, instead of an SDK result code.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
 import select
+import termios
 import time
 from collections import Counter
+from collections.abc import Callable, Iterator
+from typing import ParamSpec, TypeVar
 
 import dynamixel_sdk as sdk
+import serial
 
 from controller.errors import TrexError
 from hw.control_table import BY_NUMBER, ServoModel
@@ -32,6 +38,35 @@ SHORT_REPLY = "short_reply"
 
 class BusError(TrexError):
     """The bus or a servo did not do what was asked."""
+
+
+class PortLost(BusError):
+    """The port itself failed (adapter unplugged, emulator gone, EIO): nothing answers."""
+
+
+# What the OS and pyserial raise when the port goes away mid-run: termios.error is not an
+# OSError (tcflush on a closed pty), SerialException is ("returned no data").
+PORT_ERRORS = (OSError, termios.error, serial.SerialException)
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+@contextlib.contextmanager
+def port_guard(port_name: str) -> Iterator[None]:
+    """Turn the OS's port failures into PortLost, which the safe-stop path handles."""
+    try:
+        yield
+    except PORT_ERRORS as e:
+        raise PortLost(f"lost the port {port_name}: {e}") from None
+
+
+def _guarded(method: Callable[_P, _R]) -> Callable[_P, _R]:
+    @functools.wraps(method)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        bus = args[0]
+        with port_guard(getattr(bus, "port_name", "?")):
+            return method(*args, **kwargs)
+    return wrapper
 
 
 def result_kind(result: int) -> str:
@@ -71,6 +106,14 @@ class WaitingPortHandler(sdk.PortHandler):
 
 
 class DynamixelBus:
+    """One Protocol 2.0 bus on a serial port (a U2D2, or a virtual chain's pty).
+
+    `open()` then `ping_all`, `read` and `write` of named control-table items, each retried
+    `retries` times; a servo that does not answer is a BusError that names the usual
+    causes, a port that fails under it a PortLost. Replies are awaited in `select()` on the
+    port (WaitingPortHandler), not in the SDK's busy loop.
+    """
+
     def __init__(self, port: str, baud: int = 1_000_000, retries: int = 2):
         self.port_name, self.baud, self.retries = port, int(baud), int(retries)
         self.port: WaitingPortHandler | None = None
@@ -93,9 +136,11 @@ class DynamixelBus:
 
     def close(self) -> None:
         if self.port is not None:
-            self.port.closePort()
+            with contextlib.suppress(*PORT_ERRORS):  # a lost port closes as well as it can
+                self.port.closePort()
             self.port = None
 
+    @_guarded
     def reset_input(self) -> None:
         """Drop stale bytes (a late reply) so the next read parses only fresh replies."""
         ser = getattr(self.port, "ser", None)
@@ -103,6 +148,7 @@ class DynamixelBus:
             ser.reset_input_buffer()
 
     # -- discovery ----------------------------------------------------------------------
+    @_guarded
     def ping_all(self, ids: list[int]) -> dict[int, ServoModel]:
         found, missing = {}, []
         for dxl_id in ids:
@@ -126,6 +172,7 @@ class DynamixelBus:
         return found
 
     # -- items --------------------------------------------------------------------------
+    @_guarded
     def write(self, dxl_id: int, model: ServoModel, item: str, value: int) -> None:
         it = model.items[item]
         data = int(value).to_bytes(it.size, "little", signed=it.signed)
@@ -144,6 +191,7 @@ class DynamixelBus:
         raise BusError(f"servo {dxl_id} refused {item} = {value}: "
                        f"{self.ph.getRxPacketError(error)}")
 
+    @_guarded
     def read(self, dxl_id: int, model: ServoModel, item: str) -> int:
         it = model.items[item]
         last = None

@@ -22,7 +22,15 @@ import numpy as np
 
 from controller.errors import TrexError
 from controller.interfaces import JointLimits, JointState
-from hw.bus import BusError, DynamixelBus, ErrorKeepingSyncRead, describe_hw_error, result_kind
+from hw.bus import (
+    BusError,
+    DynamixelBus,
+    ErrorKeepingSyncRead,
+    PortLost,
+    describe_hw_error,
+    port_guard,
+    result_kind,
+)
 from hw.control_table import POSITION_MODE, ServoModel
 
 BLOCK_START, BLOCK_LENGTH = 126, 10  # present load (2), velocity (4), position (4)
@@ -62,6 +70,13 @@ class DriverOptions:
 
 
 class DynamixelJoints:
+    """The controller's JointInterface on a chain of X-series servos (module docstring).
+
+    `configure()` (torque off, EEPROM and gains from the calibration), `enable()` (watchdog,
+    then torque), then per tick `read()` and `command(targets)`; `close()` turns torque off
+    and reads it back, `health()` reads temperature and voltage.
+    """
+
     def __init__(self, bus: DynamixelBus, calibration: ServoCalibration, models: dict,
                  options: DriverOptions = DriverOptions(), clock=time.monotonic):
         self.bus, self.cal, self.options, self.clock = bus, calibration, options, clock
@@ -116,21 +131,29 @@ class DynamixelJoints:
         self.read()  # the present pose: the slew limit starts from here
 
     def enable(self) -> None:
-        """Torque on (holding the present pose) and the Bus Watchdog armed."""
+        """The Bus Watchdog armed, then torque on (holding the present pose).
+
+        In that order, so no servo is ever energised without a watchdog: if the host
+        dies between two writes, every servo with torque on stops by itself.
+        """
         if self.options.dry_run:
             return
+        self.final_torque = "on"  # from the first torque write on, close() must check
+        self._torque = True
         for dxl_id in self.ids:
             m = self.models[dxl_id]
             self.bus.write(dxl_id, m, "bus_watchdog", 0)  # clears a tripped watchdog
-            self.bus.write(dxl_id, m, "torque_enable", 1)
             self.bus.write(dxl_id, m, "bus_watchdog", self.options.watchdog_ticks)
-        self._torque = True
-        self.final_torque = "on"
+            self.bus.write(dxl_id, m, "torque_enable", 1)
 
     def read(self) -> JointState:
         for _ in range(self.options.read_retries + 1):
-            self.bus.reset_input()
-            result = self._reader.txRxPacket()
+            try:
+                self.bus.reset_input()
+                with port_guard(self.bus.port_name):
+                    result = self._reader.txRxPacket()
+            except PortLost as e:
+                raise SafeStop(f"safe stop: {e}") from None
             if result == sdk.COMM_SUCCESS:
                 self._failed_cycles = 0
                 self._check_alerts()
@@ -167,28 +190,51 @@ class DynamixelJoints:
         for k, dxl_id in enumerate(self.ids):
             self._writer.changeParam(dxl_id, list(int(clamped[k]).to_bytes(4, "little",
                                                                            signed=True)))
-        result = self._writer.txPacket()
+        try:
+            with port_guard(self.bus.port_name):
+                result = self._writer.txPacket()
+        except PortLost as e:
+            raise SafeStop(f"safe stop: {e}") from None
         if result != sdk.COMM_SUCCESS:
             self.bus_errors[result_kind(result)] += 1
 
     def close(self) -> None:
-        """Torque off (default) or hold. A servo that cannot be reached is left to its
-        Bus Watchdog, which stops it within `watchdog_ticks` × 20 ms."""
-        self.unreachable: list[int] = []
-        if not self.options.hold_on_exit or self.options.dry_run:
-            for dxl_id in self.ids:
-                try:
-                    self.bus.write(dxl_id, self.models[dxl_id], "torque_enable", 0)
-                except BusError:
-                    self.unreachable.append(dxl_id)
+        """Torque off (default) or hold, then every servo's Torque Enable read back.
+
+        `final_torque` is "off" only when every servo read back off ("hold" when asked to
+        hold and all read back on); otherwise it names the servos that are on or whose
+        state is unknown. A servo that cannot be reached is left to its Bus Watchdog,
+        which stops it within `watchdog_ticks` × 20 ms.
+        """
+        hold = self.options.hold_on_exit and not self.options.dry_run
+        on, unknown = [], []
+        for dxl_id in self.ids:
+            m = self.models[dxl_id]
+            try:
+                if not hold:
+                    self.bus.write(dxl_id, m, "torque_enable", 0)
+                state = self.bus.read(dxl_id, m, "torque_enable")
+            except BusError:
+                unknown.append(dxl_id)
+                continue
+            if state:
+                on.append(dxl_id)
+        self.unreachable = unknown
+        self._torque = False
+        if hold and not unknown and len(on) == len(self.ids):
+            self.final_torque = "hold"
+        elif not on and not unknown:
             self.final_torque = "off"
         else:
-            self.final_torque = "hold"
-        self._torque = False
-        if self.unreachable:
-            raise SafeStop(f"torque off did not reach servo(s) {self.unreachable}; their Bus "
+            parts = ([f"on at servo {', '.join(map(str, on))}"] if on and not hold else []) + \
+                    ([f"unknown at servo {', '.join(map(str, unknown))}"] if unknown else [])
+            self.final_torque = "; ".join(parts) if parts else "hold"
+        if unknown:
+            raise SafeStop(f"torque off not confirmed by servo(s) {unknown}; their Bus "
                            f"Watchdog stops them within "
                            f"{self.options.watchdog_ticks * 20} ms")
+        if on and not hold:
+            raise SafeStop(f"servo(s) {on} still report torque on after torque off")
 
     # -- helpers --------------------------------------------------------------------------
     def _name(self, dxl_id: int | None) -> str:

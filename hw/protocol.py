@@ -1,7 +1,7 @@
 """Dynamixel Protocol 2.0 packets: CRC-16, byte stuffing, encoding and a stream parser.
 
 Shared by the virtual servos (which decode instructions and encode status packets) and
-by the diagnostics of the real bus driver. Layout (see ../shared/reference):
+by the diagnostics of the real bus driver. Layout (the ROBOTIS e-Manual; docs/hardware.md):
 ``FF FF FD 00 | ID | LEN_L LEN_H | INST | params… | CRC_L CRC_H``, LEN = stuffed
 parameter bytes + 3, CRC over the whole stuffed packet before the CRC.
 """

@@ -11,9 +11,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from controller.brain import CONTROL_DT
 from controller.interfaces import BodyState, JointLimits, JointState
-from sim.builder import STAND_KEY, BuiltModel
-from sim.morphology import CONTROL_DT
+from sim.builder import STAND_KEY, BuiltModel, joint_limits
 from sim.readout import SensorLayout
 
 
@@ -59,9 +59,7 @@ class SimJoints:
     def __init__(self, world: SimWorld, lockstep: bool = False):
         self.world = world
         self.lockstep = lockstep
-        m = world.model
-        jids = [m.joint(n).id for n in world.built.joint_names]
-        self._limits = JointLimits(m.jnt_range[jids, 0].copy(), m.jnt_range[jids, 1].copy())
+        self._limits = joint_limits(world.model, world.built.joint_names)
 
     @property
     def joint_names(self) -> tuple[str, ...]:

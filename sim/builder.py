@@ -14,6 +14,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from controller.interfaces import JointLimits
 from sim.morphology import Morphology
 
 SIDES = ("left", "right")
@@ -35,6 +36,12 @@ class BuiltModel(NamedTuple):
     joint_names: tuple[str, ...]
     destination: np.ndarray  # world position, shape (3,)
     height_band_m: tuple[float, float]  # torso-centre band, scaled
+
+
+def joint_limits(model: mujoco.MjModel, names: tuple[str, ...]) -> JointLimits:
+    """The joints' ranges (rad) in `names`' order: the one place limits are read."""
+    ids = [model.joint(n).id for n in names]
+    return JointLimits(model.jnt_range[ids, 0].copy(), model.jnt_range[ids, 1].copy())
 
 
 def joint_names(morph: Morphology) -> tuple[str, ...]:

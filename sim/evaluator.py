@@ -25,12 +25,11 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from controller.brain import BrainConfig, Controller
+from controller.brain import CONTROL_DT, BrainConfig, Controller
 from controller.fitness import FitnessAccumulator, FitnessSpec
-from controller.interfaces import BodyState, JointLimits
+from controller.interfaces import BodyState
 from controller.observation import EyeGeometry, eye_geometry
-from sim.builder import STAND_KEY, BuiltModel
-from sim.morphology import CONTROL_DT
+from sim.builder import STAND_KEY, BuiltModel, joint_limits
 from sim.readout import SensorLayout
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -75,6 +74,13 @@ def _horizontal_eye_distance(geometry: EyeGeometry, body: BodyState) -> np.ndarr
 
 
 class PopulationEvaluator:
+    """Episodes of a whole population at once: `evaluate(genomes)` → an EpisodeResult.
+
+    Built once per model, brain and episode (the threads and their MuJoCo data live as
+    long as it does; `close()` or a `with` block ends them), then called once per
+    generation. Fitness depends on each genome alone, bit for bit (module docstring).
+    """
+
     def __init__(self, built: BuiltModel, brain: BrainConfig, episode: EpisodeSpec,
                  workers: int = 1):
         self.built, self.brain, self.episode = built, brain, episode
@@ -84,8 +90,7 @@ class PopulationEvaluator:
         self.substeps = round(CONTROL_DT / m.opt.timestep)
         if [m.actuator(n).id for n in built.joint_names] != list(range(m.nu)):
             raise RuntimeError("actuators must be in joint order")  # the builder's invariant
-        jids = [m.joint(n).id for n in built.joint_names]
-        self.limits = JointLimits(m.jnt_range[jids, 0].copy(), m.jnt_range[jids, 1].copy())
+        self.limits = joint_limits(m, built.joint_names)
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, m.key(STAND_KEY).id)
         mujoco.mj_forward(m, d)

@@ -12,10 +12,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from controller.brain import CONTROL_DT  # the one control period (1/60 s, Table 1)
 from sim.servo_actuator import XL430_W250, ServoActuator
-
-CONTROL_DT = 1.0 / 60.0
-"""The control tick of the paper (one simulation step of Table 1)."""
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ from controller.errors import ConfigError
 
 def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_stop: bool,
                     genomes: np.ndarray) -> tuple[np.ndarray, int]:
+    from controller.brain import brain_from_dict
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
-    from sim.evolve import brain_from_dict
     from sim.variants import build_variant
 
     built = build_variant(model, scale=scale)

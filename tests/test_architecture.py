@@ -1,4 +1,4 @@
-"""Import directions (ARCHITECTURE.md) and lint, checked on every test run."""
+"""Import directions (docs/architecture.md), lint and types, checked on every test run."""
 
 from __future__ import annotations
 
@@ -11,11 +11,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("calibration", "controller", "hw", "sim", "trex")
+# What each package must never import (docs/architecture.md draws the arrows).
 FORBIDDEN = {
-    "controller": {"sim", "hw", "calibration", "mujoco", "dynamixel_sdk", "serial"},
-    "sim": {"hw", "calibration", "dynamixel_sdk", "serial"},
-    "hw": {"sim", "mujoco"},
+    "controller": {"sim", "hw", "calibration", "trex", "mujoco", "dynamixel_sdk", "serial"},
+    "sim": {"hw", "calibration", "trex", "dynamixel_sdk", "serial"},
+    "hw": {"sim", "calibration", "trex", "mujoco"},
+    "calibration": {"sim", "hw", "trex", "mujoco", "dynamixel_sdk", "serial"},
+    "trex": set(),
 }
+TYPED = ("controller", "calibration", "trex")  # the type checker's floor (pyproject.toml)
 
 
 def imported_roots(path: Path) -> set[str]:
@@ -39,12 +44,27 @@ def test_import_direction(package):
     assert not bad, f"{package} must not import {sorted(FORBIDDEN[package])}: {bad}"
 
 
-def test_exactly_four_top_level_packages():
+def test_trex_is_the_only_root_that_imports_the_others():
+    # Nothing but trex imports trex (above); and only trex imports sim and hw together.
+    for package in ("calibration", "controller", "hw", "sim"):
+        for path in (ROOT / package).rglob("*.py"):
+            assert not {"sim", "hw"} <= imported_roots(path), path
+
+
+def test_five_top_level_packages():
     import tomllib
 
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
     include = pyproject["tool"]["setuptools"]["packages"]["find"]["include"]
-    assert sorted(i.rstrip("*") for i in include) == ["calibration", "controller", "hw", "sim"]
+    assert sorted(i.rstrip("*") for i in include) == list(PACKAGES)
+    assert pyproject["project"]["scripts"]["trex"] == "trex.cli:main"
+
+
+def test_library_exports_the_commands():
+    import trex
+
+    for name in ("evolve", "replay", "deploy", "parity", "emulate", "read_genome"):
+        assert name in trex.__all__ and callable(getattr(trex, name)), name
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ruff") is None, reason="ruff is in the test extra")
@@ -52,3 +72,10 @@ def test_ruff_clean():
     r = subprocess.run([sys.executable, "-m", "ruff", "check", str(ROOT)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mypy") is None, reason="mypy is in the test extra")
+def test_types_clean():
+    r = subprocess.run([sys.executable, "-m", "mypy", *TYPED], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr

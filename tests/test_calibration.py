@@ -15,14 +15,15 @@ from hypothesis import strategies as st
 from calibration.convert import JointConverter, signed32
 from calibration.procedure import CalibrationError, run_procedure
 from calibration.prompts import ScriptedPrompts
-from calibration.record import Calibration, JointCalibration, calibration_for_model
+from calibration.record import Calibration, JointCalibration
 from calibration.scaling import adapt_brain, time_factor
 from controller.brain import BrainConfig
-from controller.errors import FileFormatError
+from controller.errors import FileFormatError, TrexError
 from hw.bus import DynamixelBus
 from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
+from trex.models import calibration_for_model
 
 GOOD = json.loads(calibration_for_model("tail").to_json())
 
@@ -90,7 +91,7 @@ def test_check_cli_exit_codes(tmp_path):
     good, bad = tmp_path / "good.json", tmp_path / "bad.json"
     good.write_text(json.dumps(GOOD))
     bad.write_text(json.dumps(mutate(("joints", 0, "direction"), 2)))
-    run = lambda f: subprocess.run([sys.executable, "-m", "calibration.cli", "calibrate",  # noqa: E731
+    run = lambda f: subprocess.run([sys.executable, "-m", "trex.cli", "calibrate",  # noqa: E731
                                     "--check", str(f)], capture_output=True, text=True,
                                    timeout=60)
     assert run(good).returncode == 0
@@ -197,7 +198,7 @@ def test_guided_procedure_with_scripted_answers(virtual_rig, tmp_path):
 
 
 def test_procedure_with_write_eeprom_and_check_against_servos(virtual_rig, tmp_path):
-    from calibration.procedure import check_against_servos
+    from calibration.procedure import check_against_servos, store_in_eeprom
 
     chain, bus = virtual_rig
     script = [lambda: [move(chain, i, 1800)() for i in (1, 2, 3)]]
@@ -207,6 +208,8 @@ def test_procedure_with_write_eeprom_and_check_against_servos(virtual_rig, tmp_p
                           write_eeprom=True)
     j = calib.joints[0]
     assert j.zero_ticks == 2048 and j.homing_offset == 248
+    assert chain.servos[0].get("homing_offset") == 0  # nothing in EEPROM before the file
+    store_in_eeprom(calib, bus)
     assert chain.servos[0].get("homing_offset") == 248
     assert chain.servos[0].get("max_position_limit") == j.max_ticks == 2300 - 10 + 248
     for i in (1, 2, 3):
@@ -222,3 +225,23 @@ def test_procedure_refuses_a_joint_that_did_not_move(virtual_rig):
     script = [lambda: None, move(chain, 1, 2060), move(chain, 1, 2040)]
     with pytest.raises(CalibrationError, match="barely moved"):
         run_procedure(bus, ["a"], [1], ScriptedPrompts(script))
+
+
+def test_calibrate_refuses_an_unwritable_out_before_touching_a_servo(tmp_path):
+    import trex
+
+    chain = VirtualChain({i: MODELS["xl430"] for i in (1, 2, 3)})
+    with VirtualBus(chain) as vbus:
+        for out in (tmp_path / "missing" / "c.json", tmp_path / "c.txt", tmp_path):
+            with pytest.raises(TrexError):
+                trex.calibrate(vbus.path, out, joints=("a", "b", "c"), write_eeprom=True)
+        assert chain.packets_handled == 0
+
+
+def test_calibration_constants_match_the_servo_tables():
+    from calibration import convert, record
+    from hw import control_table
+
+    assert convert.TICKS_PER_TURN == control_table.TICKS_PER_TURN
+    assert convert.VELOCITY_UNIT_RPM == control_table.VELOCITY_UNIT_RPM
+    assert set(record.SERVO_MODELS) == set(control_table.MODELS)

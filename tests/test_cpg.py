@@ -112,7 +112,7 @@ def test_batched_rows_are_independent_and_equal_to_single():
 def test_cpg_command_json(capsys):
     import json
 
-    from calibration.cli import main
+    from trex.cli import main
 
     assert main(["cpg", "--tr", "5", "--ta", "2.5", "--a", "2", "--b", "2.5", "--u", "1",
                  "--seconds", "20", "--json"]) == 0
@@ -123,7 +123,7 @@ def test_cpg_command_json(capsys):
 
 
 def test_cpg_command_plot_and_bad_input(tmp_path, capsys):
-    from calibration.cli import main
+    from trex.cli import main
 
     png = tmp_path / "trace.png"
     assert main(["cpg", "--seconds", "5", "--plot", str(png)]) == 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import signal
 import subprocess
@@ -12,14 +11,15 @@ import sys
 import numpy as np
 import pytest
 
-from calibration.cli import main
-from calibration.record import calibration_for_model
+import trex
 from controller import genome as genome_io
 from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from hw.virtual.faults import FaultInjector, parse_faults
 from tests.conftest import wait_until
+from trex.cli import main
+from trex.models import calibration_for_model
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +53,10 @@ def rig(tmp_path):
         b.stop()
 
 
-def deploy(capsys, port, genome, calibration, *extra):
-    code = main(["deploy", "--port", port, "--genome", str(genome), "--calibration",
-                 str(calibration), "--json", *extra])
-    captured = capsys.readouterr()
-    return code, json.loads(captured.out.strip().splitlines()[-1]), captured.err
+def deploy(port, genome, calibration, **options):
+    """trex.deploy on the virtual rig: (exit code, the --json report as a dict)."""
+    report = trex.deploy(port, genome, calibration, **options)
+    return report.exit_code, report.to_dict()
 
 
 @contextlib.contextmanager
@@ -76,7 +75,7 @@ def open_bus(chain: VirtualChain):
 
 def test_normal_run(rig, genome_file, capsys):
     chain, port, cal = rig()
-    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "2")
+    code, rep = deploy(port, genome_file, cal, duration_s=2)
     assert code == 0 and rep["outcome"] == "completed"
     assert rep["ticks"] >= 110 and rep["goals_outside_limits"] == 0
     for key in ("overruns", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms",
@@ -102,7 +101,7 @@ def test_configure_writes_the_calibrated_gains_or_the_factory_values(rig, genome
     for s in chain.servos:  # gains another program left behind
         s.set("position_p_gain", 100)
         s.set("position_d_gain", 50)
-    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "0.5")
+    code, rep = deploy(port, genome_file, cal, duration_s=0.5)
     assert code == 0 and rep["outcome"] == "completed"
     gains = {s.dxl_id: tuple(s.get(f"position_{g}_gain") for g in "pid") for s in chain.servos}
     assert gains[calib.joints[1].servo_id] == (900, 12, 3000)
@@ -112,7 +111,7 @@ def test_configure_writes_the_calibrated_gains_or_the_factory_values(rig, genome
 
 def test_dry_run_never_writes_a_goal(rig, genome_file, capsys):
     chain, port, cal = rig()
-    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "1", "--dry-run")
+    code, rep = deploy(port, genome_file, cal, duration_s=1, dry_run=True)
     assert code == 0 and rep["dry_run"]
     assert all(s.get("torque_enable") == 0 and s.get("present_position") == 2048
                for s in chain.servos)
@@ -120,7 +119,7 @@ def test_dry_run_never_writes_a_goal(rig, genome_file, capsys):
 
 def test_hold_keeps_torque(rig, genome_file, capsys):
     chain, port, cal = rig()
-    _code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "0.5", "--hold")
+    _code, rep = deploy(port, genome_file, cal, duration_s=0.5, hold=True)
     assert rep["final_torque"] == "hold" and all(s.torque_on for s in chain.servos)
 
 
@@ -128,7 +127,7 @@ def test_hold_keeps_torque(rig, genome_file, capsys):
                                              ("delay=40:0.02", True), ("garbage:0.05", False)])
 def test_occasional_bus_faults_are_retried(rig, genome_file, capsys, faults, counted):
     chain, port, cal = rig(faults, seed=1)
-    code, rep, _ = deploy(capsys, port, genome_file, cal, "--duration", "1.5")
+    code, rep = deploy(port, genome_file, cal, duration_s=1.5)
     assert code == 0 and rep["outcome"] == "completed", rep
     # Lost or corrupt replies are retried and counted; garbage before a reply is skipped
     # by the SDK's header search and costs nothing.
@@ -145,7 +144,7 @@ def test_occasional_bus_faults_are_retried(rig, genome_file, capsys, faults, cou
 ])
 def test_hard_faults_make_a_safe_stop_with_torque_off(rig, genome_file, capsys, faults, needle):
     chain, port, cal = rig(faults)
-    code, rep, _err = deploy(capsys, port, genome_file, cal, "--duration", "4")
+    code, rep = deploy(port, genome_file, cal, duration_s=4)
     assert code == 3 and needle in rep["outcome"], rep["outcome"]
     assert rep["goals_outside_limits"] == 0 and rep["ticks"] < 240
     reachable = [s for s in chain.servos if s.dxl_id not in rep["unreachable_servos"]]
@@ -156,7 +155,7 @@ def test_hard_faults_make_a_safe_stop_with_torque_off(rig, genome_file, capsys, 
 
 def test_a_killed_host_leaves_the_servos_stopped_by_their_watchdog(rig, genome_file):
     chain, port, cal = rig()
-    proc = subprocess.Popen([sys.executable, "-m", "calibration.cli", "deploy", "--port", port,
+    proc = subprocess.Popen([sys.executable, "-m", "trex.cli", "deploy", "--port", port,
                              "--genome", str(genome_file), "--calibration", str(cal),
                              "--duration", "60"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)

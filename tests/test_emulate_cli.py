@@ -13,7 +13,7 @@ from calibration.record import Calibration
 
 
 def start(*argv: str) -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen([sys.executable, "-m", "calibration.cli", "emulate", *argv],
+    proc = subprocess.Popen([sys.executable, "-m", "trex.cli", "emulate", *argv],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     path = proc.stdout.readline().strip()  # blocks until the first line: the pty path
     assert path.startswith("/dev/"), proc.stderr.read()
@@ -62,6 +62,6 @@ def test_emulate_bad_input_is_one_line():
                          (["--faults", "boom", "--servos", "2"], "unknown fault"),
                          ([], "say which servos"),
                          (["--ids", "1,1"], "distinct")):
-        r = subprocess.run([sys.executable, "-m", "calibration.cli", "emulate", *argv],
+        r = subprocess.run([sys.executable, "-m", "trex.cli", "emulate", *argv],
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr

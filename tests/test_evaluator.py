@@ -5,10 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.brain import BrainConfig, Controller
-from controller.fitness import FitnessAccumulator, FitnessSpec
+from controller.brain import BrainConfig
 from controller.genome import N_GENES
-from controller.observation import eye_geometry
 from sim.evaluator import EpisodeSpec, PopulationEvaluator
 from tests.conftest import built
 
@@ -36,22 +34,17 @@ def test_bit_identical_whatever_the_worker_count_and_position(genomes):
 def test_matches_the_single_body_path(genomes):
     """Evaluator vs. SimWorld stepping with the controller called per tick (same physics
     but a continuously warm-started solver), over a 2 s stand-up: close, not identical."""
-    from sim.body import SimJoints, SimSensors, SimWorld
+    from sim.body import SimWorld
+    from sim.single_body import SingleBody
 
     b = built("tail")
     g = genomes[0]
     with PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=120)) as ev:
         fast = ev.evaluate(g[None])
     world = SimWorld(b)
-    joints, sensors = SimJoints(world, lockstep=True), SimSensors(world)
-    ctl = Controller(g, BrainConfig(), joints.joint_names, joints.limits, world.data.ctrl.copy())
-    ctl.reset(joints.read().positions)
-    acc = FitnessAccumulator(FitnessSpec(b.morphology.fitness_weights, b.height_band_m), 1)
-    for _ in range(120):
-        body = sensors.body_state()
-        acc.add(eye_geometry(body), body)
-        joints.command(ctl.tick(body, joints.read().positions)[0])
-    assert acc.total[0] == pytest.approx(fast.fitness[0], rel=1e-3)
+    single = SingleBody(world, g, BrainConfig())
+    single.run(120)
+    assert single.fitness.total[0] == pytest.approx(fast.fitness[0], rel=1e-3)
     assert world.torso_position()[0] == pytest.approx(fast.forward_distance_m[0], abs=0.02)
 
 

@@ -12,9 +12,9 @@ import sys
 import numpy as np
 import pytest
 
-from calibration.cli import main
 from controller import genome as genome_io
 from tests.conftest import wait_until
+from trex.cli import main
 
 SMALL = ["--population", "8", "--steps", "60", "--workers", "2"]
 
@@ -87,7 +87,7 @@ def test_resume_refuses_a_different_run_and_a_corrupt_checkpoint(tmp_path, capsy
     (["--workers", "0", "--generations", "1"], "--workers must be between 1"),
 ])
 def test_bad_numbers_exit_2_with_one_line(tmp_path, argv, needle):
-    r = subprocess.run([sys.executable, "-m", "calibration.cli", "evolve", *argv, "--out",
+    r = subprocess.run([sys.executable, "-m", "trex.cli", "evolve", *argv, "--out",
                         str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr and r.stderr.count("\n") == 1
@@ -96,7 +96,7 @@ def test_bad_numbers_exit_2_with_one_line(tmp_path, argv, needle):
 def test_ctrl_c_leaves_a_checkpoint_and_exits_cleanly(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "calibration.cli", "evolve", "--population", "8", "--steps",
+        [sys.executable, "-m", "trex.cli", "evolve", "--population", "8", "--steps",
          "300", "--generations", "1000", "--workers", "1", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # Wait for the first generation's checkpoint (or the process dying early).
@@ -145,9 +145,8 @@ def test_ray_backend_matches_local(tmp_path):
     pytest.importorskip("ray")
     import ray
 
-    from controller.brain import BrainConfig
+    from controller.brain import BrainConfig, brain_to_dict
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
-    from sim.evolve import _brain_dict
     from sim.ray_backend import RayEvaluation
     from tests.conftest import built
 
@@ -155,7 +154,7 @@ def test_ray_backend_matches_local(tmp_path):
     with PopulationEvaluator(built("tail"), BrainConfig(), EpisodeSpec(steps=90)) as ev:
         local = ev.evaluate(genomes)
     try:
-        remote = RayEvaluation("tail", 1.0, _brain_dict(BrainConfig()), 90, False, num_cpus=2)
+        remote = RayEvaluation("tail", 1.0, brain_to_dict(BrainConfig()), 90, False, num_cpus=2)
         fitness, steps = remote(genomes)
     finally:
         ray.shutdown()

@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from controller.brain import CONTROL_DT
 from controller.interfaces import JointInterface
 from sim.body import SimJoints, SimSensors, SimWorld
-from sim.morphology import CONTROL_DT
 
 
 def test_compiles_with_six_leg_hinges(variant):
@@ -114,7 +114,7 @@ def test_sim_joints_clamp_to_limits(variant):
 
 
 def test_exported_mjcf_reloads_identically(variant, tmp_path):
-    from calibration.cli import main
+    from trex.cli import main
 
     path = tmp_path / "m.xml"
     assert main(["model", "--model", variant.morphology.name, "--export", str(path)]) == 0

@@ -12,10 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from controller import genome as genome_io
-from sim.evolve import brain_from_dict
-from sim.replay import replay, report
-from sim.variants import build_variant
+import trex
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 REACH_M = 1.5
@@ -26,13 +23,21 @@ def test_committed_genome_reaches_the_destination_upright(model):
     path = RESULTS / model / "best.npz"
     if not path.exists():
         pytest.skip(f"{path} is not committed yet")
-    vec, meta = genome_io.load(path, model=model)
-    built = build_variant(model)
-    steps = int(meta.extra["steps"])
-    assert steps == 3000  # the paper's 50 s episode
-    result, _ = replay(built, vec, brain_from_dict(meta.extra["brain"]), steps)
-    rep = report(result, steps)
+    g = trex.read_genome(path, model=model)
+    assert g.steps == 3000  # the paper's 50 s episode
+    rep = trex.replay(path).to_dict()
     assert rep["min_eye_distance_m"] <= REACH_M, rep
     assert not rep["fell"], rep
     assert rep["in_band_fraction"] >= 0.99, rep
-    assert rep["fitness"] == pytest.approx(meta.fitness, rel=1e-9)  # bit-exact replay
+    assert rep["fitness"] == g.meta.fitness  # bit-exact replay
+
+
+@pytest.mark.parametrize("folder", sorted(p.name for p in RESULTS.iterdir()
+                                          if (p / "config.toml").is_file()))
+def test_committed_run_folders_rerun_from_their_config(folder):
+    """`trex evolve --config results/<run>/config.toml` is the run: its config loads, and the
+    genome it wrote says the same model, steps and brain."""
+    cfg = trex.config_from_dict(trex.load_config(RESULTS / folder / "config.toml"))
+    g = trex.read_genome(RESULTS / folder / "best.npz")
+    assert (g.model, g.steps, g.scale) == (cfg.model, cfg.steps, cfg.scale)
+    assert g.brain == cfg.brain_config()

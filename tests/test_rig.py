@@ -8,9 +8,7 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
-from calibration.cli import main
-from calibration.record import calibration_for_model
-from calibration.twin_plant import attach_twin
+import trex
 from controller import genome as genome_io
 from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
@@ -18,6 +16,8 @@ from hw.virtual.chain import VirtualChain
 from sim.body import SimSensors, SimWorld
 from sim.servo_actuator import XL430_W250
 from tests.conftest import built
+from trex.models import calibration_for_model
+from trex.twin import attach_twin
 
 
 def test_rig_is_the_scaled_tail_model_with_servo_actuators():
@@ -39,10 +39,9 @@ def test_rig_is_the_scaled_tail_model_with_servo_actuators():
 
 def test_evolve_on_the_rig_model(tmp_path, capsys):
     out = tmp_path / "rig"
-    assert main(["evolve", "--model", "rig", "--population", "6", "--generations", "1",
-                 "--steps", "30", "--out", str(out), "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert summary["physics_steps"] == 6 * 30 * 10  # 1/600 s physics on the rig
+    summary = trex.evolve({"model": "rig", "population": 6, "generations": 1, "steps": 30},
+                          out=out)
+    assert summary.physics_steps == 6 * 30 * 10  # 1/600 s physics on the rig
     _, meta = genome_io.load(out / "best.npz", model="rig")
     assert meta.extra["scale"] == pytest.approx(0.05)  # evolved on the 1:20 rig, not full size
     assert "scale = 0.05" in (out / "config.toml").read_text()
@@ -65,29 +64,22 @@ def test_twin_plant_reports_the_model_pose_through_the_sdk():
         port.closePort()
 
 
-def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path, capsys, monkeypatch):
+def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path):
     """On the loop's clock the twin's physics does not depend on how punctual this host
     is; an 80 ms stall at tick 300 (a paused VM, a swap-in) costs a few ticks, and the
     gait stays in phase because the controller ticks through the skipped periods."""
     import time
 
-    from controller.brain import Controller
-
     rig = built("rig")
     g = tmp_path / "g.npz"
     genome_io.save(g, np.zeros(genome_io.N_GENES),
                    genome_io.GenomeMeta("rig", list(rig.joint_names), extra={"scale": 0.05}))
-    tick_to = Controller.tick_to
 
-    def stalling_tick_to(self, period, body, q):
-        if period == 300 and self.ticks == 300:
+    def stall_once(k: int) -> None:
+        if k == 300:
             time.sleep(0.08)
-        return tick_to(self, period, body, q)
 
-    monkeypatch.setattr(Controller, "tick_to", stalling_tick_to)
-    assert main(["parity", "--genome", str(g), "--seconds", "10", "--clock", "loop",
-                 "--json"]) == 0
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    out = trex.parity(g, seconds=10, clock="loop", on_tick=stall_once).to_dict()
     assert out["seconds"] == 10 and out["clock"] == "loop"
     assert 540 <= out["ticks_compared"] <= 597 and out["deploy_overruns"] >= 1
     assert out["joint_rms_deg"] <= 1.5, out  # ≈ 1.9–2.2° if skipped periods are dropped
@@ -113,13 +105,13 @@ def test_full_hil_path_emulate_twin_then_deploy_with_twin_body(tmp_path):
     genome_io.save(g, np.zeros(genome_io.N_GENES),
                    genome_io.GenomeMeta("rig", list(rig.joint_names), extra={"scale": 0.05}))
     cal = tmp_path / "rig.json"
-    emu = subprocess.Popen([sys.executable, "-m", "calibration.cli", "emulate", "--model", "rig",
+    emu = subprocess.Popen([sys.executable, "-m", "trex.cli", "emulate", "--model", "rig",
                             "--plant", "twin", "--write-calibration", str(cal)],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         port = emu.stdout.readline().strip()
         body = emu.stdout.readline().strip().split(" ", 1)[1]
-        r = subprocess.run([sys.executable, "-m", "calibration.cli", "deploy", "--port", port,
+        r = subprocess.run([sys.executable, "-m", "trex.cli", "deploy", "--port", port,
                             "--genome", str(g), "--calibration", str(cal), "--duration", "2",
                             "--max-speed", "6", "--body", f"twin:{body}", "--json"],
                            capture_output=True, text=True, timeout=120)

@@ -54,6 +54,7 @@ class CmaEs:
         f = np.where(np.isnan(fitness), -np.inf, np.asarray(fitness, dtype=float))
         self.fitness[rows] = f
         finite = np.where(np.isfinite(self.fitness), self.fitness, -1e300)
+        assert self._asked is not None, "tell() without ask()"
         self.es.tell(list(self._asked), list(-finite))
         self.history.append(self.fitness.copy())
         self._asked = None

@@ -25,6 +25,8 @@ IDLE_TICK_S = 0.005
 
 
 class VirtualBus:
+    """A virtual chain served on a pty; `path` is the port a host opens (module docstring)."""
+
     def __init__(self, chain: VirtualChain, wire_accurate: bool = False):
         self.chain = chain
         self.wire_accurate = wire_accurate

@@ -36,6 +36,20 @@ class VirtualChain:
             self.servos.append(VirtualServo(key, dxl_id, model, self.plant, ticks))
         self.packets_handled = 0
 
+    def attach_plant(self, plant: ServoPlant) -> None:
+        """Let `plant` move every shaft from now on (before any host talks to the chain).
+
+        Each servo is registered with the plant and reads its shaft from it at once, so
+        the first Present Position a host sees is the plant's.
+        """
+        with self.lock:
+            positions = [self.plant.read(s.key).position for s in self.servos]
+            self.plant = plant
+            for s, position in zip(self.servos, positions, strict=True):
+                s.plant = plant
+                plant.add(s.key, position)
+                s.refresh()
+
     def by_id(self, dxl_id: int) -> VirtualServo | None:
         for s in self.servos:
             if s.dxl_id == dxl_id:

@@ -28,6 +28,10 @@ EVENT_FAULTS = {"silent": None, "overload": HW_OVERLOAD, "overheating": HW_OVERH
                 "voltage": HW_INPUT_VOLTAGE}
 DEFAULT_VALUE = {"delay": 50.0, "garbage": 8.0, "silent": 0.0, "overload": 0.0,
                  "overheating": 0.0, "voltage": 0.0}
+# The largest VALUE of each kind: a delay of 10 s, a burst of 1 kB, an event after 10⁹
+# packets; past these a fault stops being a fault and becomes a hang.
+MAX_VALUE = {"delay": 10_000.0, "garbage": 1024.0, "drop": 0.0, "crc": 0.0}
+MAX_EVENT_AFTER = 1e9
 
 
 @dataclass(frozen=True)
@@ -59,8 +63,12 @@ def parse_faults(spec: str) -> list[Fault]:
         except ValueError:
             raise ConfigError(f"--faults: cannot read {part!r}; the form is "
                               f"KIND[=VALUE][:RATE][@ID+ID]") from None
-        if not 0.0 <= rate <= 1.0 or value < 0:
-            raise ConfigError(f"--faults: {part!r}: rate must be in [0, 1] and value ≥ 0")
+        top = MAX_VALUE.get(kind, MAX_EVENT_AFTER)
+        if not 0.0 <= rate <= 1.0 or not 0 <= value <= top:
+            raise ConfigError(f"--faults: {part!r}: rate must be in [0, 1] and value in "
+                              f"[0, {top:g}]")
+        if ids is not None and any(not 0 <= i <= 252 for i in ids):
+            raise ConfigError(f"--faults: {part!r}: servo IDs must be 0–252")
         faults.append(Fault(kind, value, rate, ids))
     return faults
 

@@ -16,7 +16,6 @@
 
 from __future__ import annotations
 
-from controller.errors import ConfigError
 from hw import protocol as p
 from hw.control_table import (
     BUS_WATCHDOG_UNIT_S,
@@ -232,13 +231,3 @@ class VirtualServo:
             return self.status_error(p.ERR_DATA_RANGE)
         self.registered = None
         return 0
-
-
-def parse_ids(text: str) -> list[int]:
-    try:
-        ids = [int(x) for x in text.replace("+", ",").split(",") if x.strip()]
-    except ValueError:
-        raise ConfigError(f"IDs must be whole numbers separated by commas, got {text!r}") from None
-    if not ids or any(not 0 <= i <= 252 for i in ids) or len(set(ids)) != len(ids):
-        raise ConfigError(f"IDs must be distinct numbers from 0 to 252, got {text!r}")
-    return ids

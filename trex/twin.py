@@ -1,6 +1,7 @@
 """The MuJoCo rig twin as the virtual servos' plant (wired here: `hw` never imports `sim`).
 
-The virtual chain's servos report the twin's joints and move them: a Goal Position
+`TwinPlant` implements hw.virtual.plant.ServoPlant with a MuJoCo model: the virtual
+chain's servos report the twin's joints and move them: a Goal Position
 becomes the MuJoCo position actuator's target, torque off zeroes the actuator's gain
 (a free joint), and the physics runs in real time — `advance(now)` steps the model up to
 the wall clock. The twin is also the body-state source for a deployment (`body_state`).
@@ -16,6 +17,7 @@ import numpy as np
 from calibration.convert import TICKS_PER_RAD, JointConverter
 from calibration.record import Calibration
 from controller.interfaces import BodyState
+from hw.virtual.chain import VirtualChain
 from hw.virtual.plant import ShaftState
 from sim.body import SimSensors, SimWorld
 from sim.builder import BuiltModel
@@ -24,6 +26,12 @@ MAX_CATCH_UP_S = 0.5  # a stalled host never makes the twin run minutes of physi
 
 
 class TwinPlant:
+    """The rig model as the virtual chain's plant and as a deployment's body-state source.
+
+    Thread-safety is the chain's: call `advance`, `read`, `command` and `body_state` with
+    `chain.lock` held (the chain does so for the packets it serves).
+    """
+
     def __init__(self, built: BuiltModel, calibration: Calibration, start_time: float):
         self.world = SimWorld(built)
         self.sensors = SimSensors(self.world)
@@ -95,12 +103,8 @@ class TwinPlant:
         return self.sensors.body_state()
 
 
-def attach_twin(chain, calibration: Calibration, built: BuiltModel) -> TwinPlant:
-    """Replace a chain's plant by the twin (before any host talks to it)."""
+def attach_twin(chain: VirtualChain, calibration: Calibration, built: BuiltModel) -> TwinPlant:
+    """Make the twin move the chain's servos (before any host talks to the chain)."""
     plant = TwinPlant(built, calibration, chain.clock())
-    chain.plant = plant
-    for s in chain.servos:
-        s.plant = plant
-        plant.add(s.key, 0.0)
-        s.refresh()
+    chain.attach_plant(plant)
     return plant

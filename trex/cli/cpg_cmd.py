@@ -39,6 +39,10 @@ def run(args: argparse.Namespace) -> int:
     from controller.oscillation import pair_trace, rhythm
 
     _check(args)
+    if args.plot:
+        from controller.atomic import check_writable
+
+        check_writable(args.plot, "--plot", (".png",))
     trace = pair_trace(args.tr, args.ta, args.a, args.b, args.u, args.seconds, CONTROL_DT)
     r = rhythm(trace, CONTROL_DT)
     oscillates = 1 + args.ta / args.tr < args.a < 1 + args.b

@@ -8,11 +8,11 @@ import sys
 
 import pytest
 
-from calibration.cli import main
+from trex.cli import main
 
 
 def run_cli(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "calibration.cli", *argv],
+    return subprocess.run([sys.executable, "-m", "trex.cli", *argv],
                           capture_output=True, text=True, timeout=120)
 
 
@@ -45,7 +45,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, needle):
 def test_view_without_display_says_so(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    r = subprocess.run([sys.executable, "-m", "calibration.cli", "view", "--model", "tail"],
+    r = subprocess.run([sys.executable, "-m", "trex.cli", "view", "--model", "tail"],
                        capture_output=True, text=True, timeout=120,
                        env={k: v for k, v in __import__("os").environ.items()
                             if k not in ("DISPLAY", "WAYLAND_DISPLAY")})

@@ -1,5 +1,9 @@
 """One evolution run in a folder: config, history, checkpoint, best genome, plot.
 
+Also the run's configuration (`RunConfig`, read back from a folder's `config.toml` or a
+preset) and `evolve()`, which wires a model, an evaluator (local threads or Ray) and an
+optimiser into a run: what `trex evolve` calls.
+
 The folder holds ``config.toml`` (what the run is), ``history.csv`` (one row per
 generation), ``checkpoint.npz`` (written atomically after every generation),
 ``best.npz`` (the best genome so far, a normal genome file) and ``fitness.png``.
@@ -26,15 +30,15 @@ import numpy as np
 
 from controller import genome as genome_io
 from controller.atomic import atomic_path, write_text_atomic
-from controller.brain import BrainConfig
-from controller.errors import ConfigError, FileFormatError
+from controller.brain import BrainConfig, brain_from_dict, brain_to_dict
+from controller.errors import ConfigError, FileFormatError, TrexError
 from controller.evolution.cmaes import CmaEs
 from controller.evolution.ga import GaConfig, GeneticAlgorithm
 
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+    import tomli as tomllib
 
 HISTORY_COLUMNS = ("generation", "best", "mean", "std", "best_so_far", "evaluations",
                    "physics_steps", "wall_s")
@@ -57,7 +61,7 @@ class RunConfig:
     early_stop: bool = False
     backend: str = "local"
     ga: dict = field(default_factory=lambda: asdict(GaConfig()))
-    brain: dict = field(default_factory=lambda: _brain_dict(BrainConfig()))
+    brain: dict = field(default_factory=lambda: brain_to_dict(BrainConfig()))
 
     def identity(self) -> dict:
         d = asdict(self)
@@ -65,20 +69,6 @@ class RunConfig:
 
     def brain_config(self) -> BrainConfig:
         return brain_from_dict(self.brain)
-
-
-def _brain_dict(b: BrainConfig) -> dict:
-    d = asdict(b)
-    d["outputs"] = list(d["outputs"])
-    d["ranges"] = {k: list(v) for k, v in d["ranges"].items()}
-    return d
-
-
-def brain_from_dict(d: dict) -> BrainConfig:
-    d = dict(d)
-    d["outputs"] = tuple(d.get("outputs", BrainConfig().outputs))
-    d["ranges"] = {k: tuple(v) for k, v in d.get("ranges", {}).items()}
-    return BrainConfig(**d)
 
 
 def make_optimizer(cfg: RunConfig, lower: np.ndarray, upper: np.ndarray):
@@ -124,8 +114,8 @@ class EvolutionRun:
     # -- folder ---------------------------------------------------------------------
     def _start(self) -> None:
         if self.out.exists() and any(self.out.iterdir()):
-            raise ConfigError(f"{self.out} already holds files; continue it with --resume "
-                              f"or choose another --out")
+            raise ConfigError(f"{self.out} already holds files; continue it with resume "
+                              f"(--resume) or choose another out folder")
         try:
             self.out.mkdir(parents=True, exist_ok=True)
         except OSError as e:
@@ -138,7 +128,7 @@ class EvolutionRun:
         path = self.out / CHECKPOINT
         if not path.is_file():
             raise FileFormatError(f"{path}: no checkpoint to resume from; start the run "
-                                  f"without --resume")
+                                  f"without resume (--resume)")
         try:
             saved = tomllib.loads((self.out / "config.toml").read_text())
         except (OSError, tomllib.TOMLDecodeError) as e:
@@ -146,7 +136,7 @@ class EvolutionRun:
         diffs = _differences(RunConfig(**{**asdict(RunConfig()), **saved}).identity(),
                              self.cfg.identity())
         if diffs:
-            raise ConfigError(f"--resume: {self.out} is a different run ({'; '.join(diffs)})")
+            raise ConfigError(f"resume: {self.out} is a different run ({'; '.join(diffs)})")
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
@@ -164,6 +154,7 @@ class EvolutionRun:
         self.best_genome = np.asarray(data["best_genome"], dtype=float)
 
     def _save(self) -> None:
+        assert self.best_genome is not None, "saved before the first generation"
         meta = {"history": self.history, "evaluations": self.evaluations,
                 "physics_steps": self.physics_steps, "wall_s": self.wall_s(),
                 "best_fitness": self.best_fitness, "generation": len(self.history)}
@@ -251,15 +242,18 @@ def _toml_safe(d: dict) -> dict:
 class Progress:
     """One status line per generation: best, mean, physics steps/s and ETA."""
 
-    def __init__(self, total: int, start_steps: int = 0, stream=None):
+    def __init__(self, total: int, stream=None):
         self.total, self.stream = total, stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self._last = (time.perf_counter(), start_steps)
+        self._last: tuple[float, int] | None = None
 
     def __call__(self, h: dict) -> None:
         now = time.perf_counter()
-        t0, steps0 = self._last
-        rate = (h["physics_steps"] - steps0) / max(now - t0, 1e-9)
+        if self._last is None:  # first report (of a fresh or a resumed run): the run's mean
+            rate = h["physics_steps"] / max(h["wall_s"], 1e-9)
+        else:
+            t0, steps0 = self._last
+            rate = (h["physics_steps"] - steps0) / max(now - t0, 1e-9)
         self._last = (now, h["physics_steps"])
         per_gen = h["wall_s"] / max(1, h["generation"])
         eta = per_gen * (self.total - h["generation"])
@@ -291,3 +285,189 @@ def default_out(model: str) -> Path:
 def environment_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                else os.cpu_count() or 1)
+
+
+# -- configurations -----------------------------------------------------------------------
+# A bare `trex evolve` is a quick demonstration that finishes in about a minute on 2 cores.
+QUICK = {"model": "tail", "population": 60, "generations": 25, "steps": 1200}
+# Table 1 of the paper, exactly (docs/evolution.md explains the reading of its rates).
+PRESETS: dict[str, dict] = {
+    "quick": dict(QUICK),
+    "paper": {"model": "tail", "population": 200, "generations": 600, "steps": 3000,
+              "ga": {"mutation_rate": 0.1, "selection_rate": 0.1}},
+}
+# (parameter, low, high) for the whole numbers of a configuration.
+LIMITS = (("population", 4, 100_000), ("generations", 1, 1_000_000),
+          ("steps", 1, 10_000_000), ("seed", 0, 2**63 - 1), ("workers", 1, 1024))
+
+
+def _field_types() -> dict[str, type]:
+    return {"model": str, "scale": float, "optimizer": str, "population": int,
+            "generations": int, "steps": int, "seed": int, "workers": int,
+            "early_stop": bool, "backend": str, "ga": dict, "brain": dict}
+
+
+def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
+    """A RunConfig from plain data (a config.toml, a preset, a notebook's dict), checked
+    key by key: an unknown key or a bad value is refused with the key's name."""
+    from sim.variants import morphology
+
+    at = f"{where}: " if where else ""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{at}expected a table of settings")
+    types = _field_types()
+    for key, value in raw.items():
+        if key not in types:
+            raise ConfigError(f"{at}unknown key {key!r}; known: {', '.join(types)}")
+        want = types[key]
+        ok = (isinstance(value, bool) if want is bool else
+              isinstance(value, int | float) and not isinstance(value, bool) if want is float
+              else isinstance(value, int) and not isinstance(value, bool) if want is int
+              else isinstance(value, want))
+        if not ok:
+            raise ConfigError(f"{at}{key} must be a {want.__name__}, got {value!r}")
+    d = {**asdict(RunConfig()), **raw}
+    if "scale" not in raw:
+        d["scale"] = morphology(d["model"]).default_scale  # the rig evolves at its own 1:20
+    morphology(d["model"])
+    for key, lo, hi in LIMITS:
+        if not lo <= d[key] <= hi:
+            raise ConfigError(f"{at}{key} must be between {lo} and {hi}, got {d[key]}")
+    if not (math.isfinite(d["scale"]) and 0.001 <= d["scale"] <= 10):
+        raise ConfigError(f"{at}scale must be in [0.001, 10], got {d['scale']}")
+    if d["optimizer"] not in ("rex", "cmaes"):
+        raise ConfigError(f"{at}optimizer must be rex or cmaes, got {d['optimizer']!r}")
+    if d["backend"] not in ("local", "ray"):
+        raise ConfigError(f"{at}backend must be local or ray, got {d['backend']!r}")
+    ga = {**asdict(GaConfig()), **raw.get("ga", {})}
+    known_ga = set(asdict(GaConfig()))
+    for key in ga:
+        if key not in known_ga:
+            raise ConfigError(f"{at}unknown key ga.{key}; known: {', '.join(known_ga)}")
+    ga.pop("population")
+    try:
+        GaConfig(**ga, population=d["population"])
+        brain_from_dict(d["brain"], "brain")
+    except TypeError as e:
+        raise ConfigError(f"{at}ga: {e}") from None
+    except TrexError as e:
+        raise ConfigError(f"{at}{e}") from None
+    d["ga"] = ga
+    return RunConfig(**d)
+
+
+def load_config(path: str | os.PathLike[str]) -> dict:
+    """The settings a TOML file holds (a run folder's config.toml, or a user's own)."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise FileFormatError(f"{path}: no such configuration file") from None
+    except IsADirectoryError:
+        raise FileFormatError(f"{path}: is a folder; give its config.toml") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise FileFormatError(f"{path}: not a TOML configuration ({e})") from None
+
+
+def merge_settings(*layers: dict) -> dict:
+    """Later layers override earlier ones; the `ga` and `brain` tables merge key by key."""
+    out: dict = {}
+    for layer in layers:
+        for k, v in layer.items():
+            if k in ("ga", "brain") and isinstance(v, dict) and isinstance(out.get(k), dict):
+                out[k] = {**out[k], **v}
+            else:
+                out[k] = v
+    return out
+
+
+# -- the run --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EvolveSummary:
+    """What a finished run reports; `to_dict()` is `trex evolve --json`'s object."""
+
+    out: str
+    model: str
+    optimizer: str
+    generations: int
+    evaluations: int
+    physics_steps: int
+    wall_s: float
+    best_fitness: float
+    best_genome: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def make_evaluation(cfg: RunConfig, address: str | None = None
+                    ) -> tuple[Callable[[np.ndarray], tuple[np.ndarray, int]],
+                               Callable[[], None]]:
+    """(genomes → (fitness, physics steps), close) on the configured backend."""
+    if cfg.backend == "ray":
+        from sim.ray_backend import RayEvaluation
+
+        remote = RayEvaluation(cfg.model, cfg.scale, cfg.brain, cfg.steps, cfg.early_stop,
+                               address=address)
+        return remote, remote.close
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.variants import build_variant
+
+    ev = PopulationEvaluator(build_variant(cfg.model, scale=cfg.scale), cfg.brain_config(),
+                             EpisodeSpec(steps=cfg.steps, early_stop=cfg.early_stop),
+                             workers=cfg.workers)
+
+    def evaluate(genomes: np.ndarray) -> tuple[np.ndarray, int]:
+        r = ev.evaluate(genomes)
+        return r.fitness, r.physics_steps
+
+    return evaluate, ev.close
+
+
+def evolve(config: RunConfig | dict | str | os.PathLike[str] | None = None,
+           out: str | os.PathLike[str] | None = None, resume: bool = False,
+           address: str | None = None,
+           progress: Callable[[dict], None] | None = None,
+           started: Callable[[Path], None] | None = None) -> EvolveSummary:
+    """Evolve a gait: `config` is a RunConfig, a dict of its fields, or a TOML file (a run
+    folder's config.toml reruns that run); `out` the run folder (default: a new one
+    under runs/); `resume` continues the run in `out`.
+
+    Interrupted (KeyboardInterrupt), the checkpoint of the last whole generation stays in
+    `out` and `resume=True` continues it to the same result. `started(out)` is called
+    once the folder is checked and taken, before the first generation.
+    """
+    from sim.variants import build_variant
+
+    if config is None:
+        cfg = config_from_dict(dict(QUICK))
+    elif isinstance(config, RunConfig):
+        cfg = config_from_dict(_toml_safe(asdict(config)))
+    elif isinstance(config, dict):
+        cfg = config_from_dict(config)
+    else:
+        cfg = config_from_dict(load_config(config), str(config))
+    if resume and out is None:
+        raise ConfigError("resume needs out, the folder of the run to continue")
+    folder = Path(out) if out is not None else default_out(cfg.model)
+    built = build_variant(cfg.model, scale=cfg.scale)
+    evaluation, close = make_evaluation(cfg, address)
+    try:
+        run = EvolutionRun(folder, cfg, built.joint_names, evaluation, resume=resume)
+        if started is not None:
+            started(folder)
+        try:
+            summary = run.run(progress)
+        except KeyboardInterrupt:
+            raise EvolutionInterrupted(len(run.history), folder, cfg.generations) from None
+    finally:
+        close()
+    return EvolveSummary(**summary)
+
+
+class EvolutionInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during a run: the checkpoint of `generation` is in `out`."""
+
+    def __init__(self, generation: int, out: Path, generations: int):
+        super().__init__(f"interrupted after generation {generation}")
+        self.generation, self.out, self.generations = generation, out, generations

@@ -1,5 +1,0 @@
-import sys
-
-from calibration.cli import main
-
-sys.exit(main())

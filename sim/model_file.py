@@ -1,0 +1,71 @@
+"""A user's MJCF file (as `trex model --export` writes it, then edited) as a BuiltModel.
+
+The controller needs what the builder always adds: the six leg joints with position
+actuators of the same names, the eye and torso sites' sensors, a `destination` site, the
+`stand` keyframe, and a timestep that divides the 1/60 s tick. Whatever else the user
+changed (masses, contact, geometry) is theirs. A file that lacks a piece is refused with
+one message naming everything missing.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+
+from controller.brain import CONTROL_DT
+from controller.errors import ConfigError, FileFormatError
+from sim.builder import DESTINATION_SITE, EYE_SITES, STAND_KEY, BuiltModel, joint_names
+from sim.morphology import Morphology
+
+SENSOR_KINDS = ("qpos", "qvel", "force")
+
+
+def required_sensors(names: tuple[str, ...]) -> list[str]:
+    eyes = [f"{e}_{k}" for k in ("pos", "dir") for e in EYE_SITES]
+    return [*eyes, "torso_pos", "torso_quat", *(f"{n}_{k}" for k in SENSOR_KINDS for n in names)]
+
+
+def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale: float
+                    ) -> BuiltModel:
+    """Compile `path`; the band and fitness weights come from `morphology` at `scale`."""
+    where = str(path)
+    if not os.path.isfile(path):
+        raise FileFormatError(f"{where}: no such MJCF file")
+    try:
+        spec = mujoco.MjSpec.from_file(where)
+        model = spec.compile()
+    except (ValueError, RuntimeError, OSError, UnicodeDecodeError) as e:
+        first = " ".join(str(e).split())[:200]
+        raise FileFormatError(f"{where}: not a MuJoCo model MuJoCo can compile ({first})"
+                              ) from None
+    names = joint_names(morphology)
+    missing = []
+
+    def has(kind: mujoco.mjtObj, name: str) -> bool:
+        return mujoco.mj_name2id(model, kind, name) >= 0
+
+    missing += [f"joint {n}" for n in names if not has(mujoco.mjtObj.mjOBJ_JOINT, n)]
+    missing += [f"actuator {n}" for n in names if not has(mujoco.mjtObj.mjOBJ_ACTUATOR, n)]
+    missing += [f"site {s}" for s in (*EYE_SITES, DESTINATION_SITE)
+                if not has(mujoco.mjtObj.mjOBJ_SITE, s)]
+    missing += [f"sensor {s}" for s in required_sensors(names)
+                if not has(mujoco.mjtObj.mjOBJ_SENSOR, s)]
+    if not has(mujoco.mjtObj.mjOBJ_BODY, "torso"):
+        missing.append("body torso")
+    if not has(mujoco.mjtObj.mjOBJ_KEY, STAND_KEY):
+        missing.append(f"keyframe {STAND_KEY}")
+    if missing:
+        raise ConfigError(f"{where}: lacks what the controller needs: {', '.join(missing)} "
+                          f"(start from 'trex model --model {morphology.name} --export "
+                          f"FILE.xml')")
+    substeps = CONTROL_DT / model.opt.timestep
+    if not (model.opt.timestep > 0 and abs(substeps - round(substeps)) < 1e-6 and
+            round(substeps) >= 1):
+        raise ConfigError(f"{where}: timestep {model.opt.timestep:g} s does not divide the "
+                          f"1/60 s control tick; use 1/(60·n) s")
+    destination = np.array(model.site(DESTINATION_SITE).pos, dtype=float)
+    lo, hi = morphology.height_band_m
+    return BuiltModel(spec, model, morphology, scale, names, destination,
+                      (lo * scale, hi * scale))

@@ -1,0 +1,37 @@
+"""trex-gait as a library: every `trex` command is one of these calls.
+
+    import trex
+    r = trex.replay("results/tail/best.npz", steps=600)   # r.to_dict(): replay --json
+    with trex.emulate(model="tail") as chain:              # virtual servos + calibration
+        d = trex.deploy(port=chain.port, genome="results/tail/best.npz",
+                        calibration=chain.calibration_path, duration_s=2.0)
+
+`trex` is the composition root: the one package that imports `controller`, `sim`, `hw`
+and `calibration` together; `trex.cli` is a thin shell over these calls.
+"""
+
+from __future__ import annotations
+
+from trex.calibrating import calibrate, check_calibration, torque_report
+from trex.deployment import DeployReport, DeploySession, deploy
+from trex.emulation import Emulation, EmulationSpec, emulate
+from trex.evolution import (
+    PRESETS,
+    EvolveSummary,
+    RunConfig,
+    config_from_dict,
+    evolve,
+    load_config,
+)
+from trex.genomes import GenomeFile, read_genome
+from trex.models import calibration_for_model, describe_model
+from trex.parity import ParityReport, parity  # after the submodule: the name is the call
+from trex.replaying import ReplayReport, replay
+
+__all__ = [
+    "PRESETS", "DeployReport", "DeploySession", "Emulation", "EmulationSpec", "EvolveSummary",
+    "GenomeFile", "ParityReport", "ReplayReport", "RunConfig", "calibrate",
+    "calibration_for_model", "check_calibration", "config_from_dict", "deploy",
+    "describe_model", "emulate", "evolve", "load_config", "parity", "read_genome", "replay",
+    "torque_report",
+]

@@ -1,0 +1,64 @@
+"""`trex calibrate`: check a calibration file, or make one with a guided procedure."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from trex.calibrating import DEFAULT_JOINTS
+
+FLAGS = {"rig_scale": "--rig-scale", "out": "--out", "joints": "--joints", "ids": "--ids"}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="check or make a servo calibration file")
+    p.add_argument("--check", metavar="FILE", help="validate FILE (with --port: against servos)")
+    p.add_argument("--port", help="serial port of the servo bus")
+    p.add_argument("--baud", type=int, default=1_000_000)
+    p.add_argument("--out", metavar="FILE", help="where the guided procedure writes (.json)")
+    p.add_argument("--joints", default=",".join(DEFAULT_JOINTS),
+                   help="joint names, in servo order")
+    p.add_argument("--ids", help="servo IDs for the joints (default 1..n)")
+    p.add_argument("--write-eeprom", action="store_true",
+                   help="also write Homing Offset and position limits to the servos (after "
+                        "the file is saved)")
+    p.add_argument("--rig-scale", type=float, default=None,
+                   help="length scale of the rig, [0.001, 10] (default 0.05)")
+    p.add_argument("--torque-report", metavar="GENOME",
+                   help="scaled peak joint torques of a full-size genome vs the servo's stall")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, prompts=None) -> int:
+    import sys
+
+    from controller.errors import ConfigError
+    from trex.calibrating import calibrate, check_calibration, torque_report
+
+    if args.torque_report:
+        report = torque_report(args.torque_report, args.rig_scale)
+        for r in report["joints"]:
+            print(f"{r['joint']:<12} full size {r['full_size_peak_nm'] / 1e3:8.1f} kN·m → rig "
+                  f"{r['rig_peak_nm']:.3f} N·m = {100 * r['fraction_of_stall']:.0f} % of "
+                  f"XL430 stall ({r['stall_nm']} N·m)")
+        print(json.dumps(report))
+        return 0
+    if args.check:
+        checked = check_calibration(args.check, args.port, args.baud)
+        if checked.problems:
+            p = checked.problems
+            print(f"trex calibrate: {args.check}: {p[0]}"
+                  + (f" (and {len(p) - 1} more)" if len(p) > 1 else ""), file=sys.stderr)
+            return 2
+        calib = checked.calibration
+        print(f"{args.check}: valid calibration for {len(calib.joints)} joints "
+              f"({', '.join(calib.joint_names)}), rig scale {calib.rig_scale:g}"
+              + (f"; matches the servos on {args.port}" if args.port else ""))
+        return 0
+    if not (args.port and args.out):
+        raise ConfigError("say what to do: --check FILE, or --port PORT --out FILE for the "
+                          "guided procedure")
+    calibrate(args.port, args.out, tuple(args.joints.split(",")), args.ids, args.write_eeprom,
+              args.rig_scale, args.baud, prompts)
+    print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,83 @@
+"""`trex emulate`: serve virtual Dynamixel servos on a pseudo-terminal until interrupted.
+
+The first line printed is the pty path (pass it to `trex deploy --port` or any
+dynamixel-sdk program); with `--plant twin` the second is `body: PATH`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import gc
+import math
+import signal
+import sys
+import threading
+
+from controller.errors import ConfigError
+
+FLAGS = {"servos": "--servos", "ids": "--ids", "servo_model": "--servo-model",
+         "model": "--model", "plant": "--plant", "faults": "--faults",
+         "fault_seed": "--fault-seed", "baud": "--baud", "seconds": "--seconds"}
+MAX_SECONDS = 1e7  # about 16 weeks
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("emulate", help="virtual Dynamixel servos on a pseudo-terminal")
+    p.add_argument("--servos", type=int, help="how many servos, 1–252 (IDs 1..N unless --ids)")
+    p.add_argument("--ids", help="servo IDs, e.g. 1,2,3")
+    p.add_argument("--servo-model", choices=("xl430", "xm430"), default="xl430")
+    p.add_argument("--model", help="one servo per actuated joint of this model (tail, biped, rig)")
+    p.add_argument("--write-calibration", metavar="FILE",
+                   help="with --model: write a calibration file (.json) that matches the servos")
+    p.add_argument("--plant", choices=("servo", "twin"), default="servo",
+                   help="what moves the shafts: the servo model, or the MuJoCo rig twin")
+    p.add_argument("--faults", default="", help="fault spec, e.g. drop:0.05@2,overload=100@3")
+    p.add_argument("--fault-seed", type=int, default=0)
+    p.add_argument("--baud", type=int, default=1_000_000, help="the servos' configured baud")
+    p.add_argument("--wire-accurate", action="store_true",
+                   help="delay replies by the byte time at --baud plus Return Delay Time")
+    p.add_argument("--seconds", type=float,
+                   help="stop after this long, (0, 1e7] (default: until Ctrl-C)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from controller.atomic import check_writable
+    from hw.ids import parse_ids
+    from trex.emulation import Emulation, EmulationSpec
+
+    if args.seconds is not None and not (math.isfinite(args.seconds)
+                                         and 0 < args.seconds <= MAX_SECONDS):
+        raise ConfigError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
+    if args.write_calibration:
+        if not args.model:
+            raise ConfigError("--write-calibration needs --model (the joints to calibrate)")
+        check_writable(args.write_calibration, "--write-calibration", (".json",))
+    ids = tuple(parse_ids(args.ids, "--ids")) if args.ids else None
+    if ids is not None and args.servos is not None and len(ids) != args.servos:
+        raise ConfigError(f"--servos {args.servos} but --ids names {len(ids)}; give one of "
+                          f"them, or as many IDs as servos")
+    spec = EmulationSpec(servos=None if ids else args.servos, ids=ids,
+                         servo_model=args.servo_model, model=args.model, plant=args.plant,
+                         faults=args.faults, fault_seed=args.fault_seed, baud=args.baud,
+                         wire_accurate=args.wire_accurate)
+    emulation = Emulation(spec, args.write_calibration)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # The servos answer within microseconds; a full garbage collection would stall a
+    # reply past the host's timeout. Replies free themselves by reference counting.
+    gc.collect()
+    gc.disable()
+    with emulation:
+        print(emulation.port, flush=True)
+        if emulation.body_path is not None:
+            print(f"body: {emulation.body_path}", flush=True)  # for deploy --body twin:PATH
+        chain = emulation.chain
+        listed = ", ".join(str(s.dxl_id) for s in chain.servos)
+        print(f"trex emulate: {len(chain.servos)} virtual {chain.servos[0].model.name} servos "
+              f"(IDs {listed}) on {emulation.port}; Ctrl-C stops", file=sys.stderr, flush=True)
+        with contextlib.suppress(KeyboardInterrupt):
+            stop.wait(args.seconds)
+    print(f"trex emulate: served {emulation.bus.packets} packets", file=sys.stderr)
+    return 0

@@ -1,0 +1,119 @@
+"""`trex evolve`: evolve a gait in simulation (the project's main job; trex.evolve)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+
+FLAGS = {"population": "--population", "generations": "--generations", "steps": "--steps",
+         "seed": "--seed", "workers": "--workers", "out": "--out", "resume": "--resume",
+         "model": "--model"}
+OVERRIDES = ("model", "population", "generations", "steps", "seed", "workers", "optimizer",
+             "early_stop", "backend")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evolve", help="evolve a gait in MuJoCo (quick default without flags)")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="run this configuration (a run folder's config.toml reruns that run); "
+                        "flags override it")
+    p.add_argument("--preset", choices=("quick", "paper"),
+                   help="quick: the one-minute default; paper: Table 1 exactly (population "
+                        "200, 600 generations, 3000 steps, mutation 0.1, selection 0.1)")
+    p.add_argument("--model", help="tail, biped (or rig); default tail")
+    p.add_argument("--population", type=int, help="individuals per generation, 4–100000")
+    p.add_argument("--generations", type=int, help="generations in total, 1–1000000")
+    p.add_argument("--steps", type=int, help="1/60 s steps per episode, 1–10000000")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--workers", type=int, help="threads stepping MuJoCo, 1–1024 (default: all "
+                                               "cores)")
+    p.add_argument("--out", help="run folder (default: a fresh folder under runs/)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--optimizer", choices=("rex", "cmaes"))
+    p.add_argument("--early-stop", action="store_true", default=None,
+                   help="stop simulating fallen individuals (changes E; docs/evolution.md)")
+    p.add_argument("--mutation-rate", type=float, help="boundary mutation rate, [0, 1]")
+    p.add_argument("--selection-rate", type=float, help="elite fraction, (0, 1)")
+    p.add_argument("--mutation-per", choices=("individual", "gene"))
+    p.add_argument("--backend", choices=("local", "ray"))
+    p.add_argument("--address", help="Ray cluster address (with --backend ray)")
+    p.add_argument("--json", action="store_true", help="last line: one JSON summary")
+    p.set_defaults(run=run)
+
+
+def settings(args: argparse.Namespace) -> tuple[bool, dict]:
+    """(quick?, the run's settings): preset or config file, then the flags over it."""
+    from controller.errors import ConfigError
+    from trex.evolution import PRESETS, QUICK, load_config, merge_settings
+    from trex.evolution import environment_workers as workers
+
+    flags = {k: getattr(args, k) for k in OVERRIDES if getattr(args, k) is not None}
+    ga = {k: getattr(args, k) for k in ("mutation_rate", "selection_rate", "mutation_per")
+          if getattr(args, k) is not None}
+    if args.config and args.preset:
+        raise ConfigError("give --config or --preset, not both")
+    if args.out == "":
+        raise ConfigError("--out '': give a folder name")
+    base: dict
+    if args.config:
+        base = load_config(args.config)
+        quick = False
+    elif args.preset:
+        base, quick = PRESETS[args.preset], args.preset == "quick"
+    else:
+        quick = not any(k in flags for k in QUICK)
+        # Without a preset, the flags not given take Table 1's values (docs/evolution.md).
+        base = dict(QUICK) if quick else {k: v for k, v in PRESETS["paper"].items()
+                                          if k != "ga"}
+    layers = [base, {"workers": workers()} if "workers" not in base else {}, flags]
+    if ga:
+        layers.append({"ga": ga})
+    return quick, merge_settings(*layers)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from controller.errors import ConfigError
+    from trex.evolution import (
+        EvolutionInterrupted,
+        Progress,
+        config_from_dict,
+        default_out,
+        evolve,
+    )
+
+    quick, raw = settings(args)
+    cfg = config_from_dict(raw, args.config)
+    if args.resume and not args.out:
+        raise ConfigError("--resume needs --out DIR, the folder of the run to continue")
+    out = Path(args.out) if args.out else default_out(cfg.model)
+    if quick and not args.resume:
+        print(f"trex evolve: quick default ({cfg.model}, population {cfg.population}, "
+              f"{cfg.generations} generations, {cfg.steps} steps); Table 1's full run is "
+              f"--preset paper", file=sys.stderr)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        summary = evolve(cfg, out=out, resume=args.resume, address=args.address,
+                         progress=Progress(cfg.generations),
+                         started=lambda folder: print(f"trex evolve: writing {folder}",
+                                                      file=sys.stderr))
+    except EvolutionInterrupted as e:
+        print(f"\ntrex evolve: interrupted after generation {e.generation}; checkpoint in "
+              f"{e.out}; continue with: trex evolve --config {e.out}/config.toml --out "
+              f"{e.out} --resume", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print(f"best fitness {summary.best_fitness:.2f} after {summary.evaluations} "
+          f"evaluations ({summary.physics_steps} physics steps, {summary.wall_s:.1f} s); "
+          f"best genome {summary.best_genome}")
+    if args.json:
+        print(json.dumps(summary.to_dict()))
+    return 0
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt

@@ -1,0 +1,38 @@
+"""`trex replay`: re-simulate one genome; report it, optionally as a video (trex.replay)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+FLAGS = {"steps": "--steps", "size": "--size", "video": "--video", "model": "--model"}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="re-simulate a genome and report its episode")
+    p.add_argument("genome", help="a genome file (.npz), e.g. runs/…/best.npz")
+    p.add_argument("--model", help="variant (default: the model the genome was evolved for)")
+    p.add_argument("--steps", type=int,
+                   help="1/60 s steps, 1–10000000 (default: the evolution's episode)")
+    p.add_argument("--video", metavar="FILE.mp4|.gif", help="render the episode offscreen")
+    p.add_argument("--size", default="640x360", help="video frame size WxH")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from trex.replaying import parse_size, replay
+
+    size = parse_size(args.size)
+    r = replay(args.genome, model=args.model, steps=args.steps, video=args.video, size=size)
+    out = r.to_dict()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        fell = f"fell at {out['fell_time_s']:.1f} s" if out["fell"] else "did not fall"
+        print(f"{r.model}: E = {out['fitness']:.1f}; forward {out['forward_distance_m']:.2f} m; "
+              f"closest eye-to-goal {out['min_eye_distance_m']:.2f} m, final "
+              f"{out['final_eye_distance_m']:.2f} m; in band "
+              f"{100 * out['in_band_fraction']:.1f} %; {fell}; torso pitch at the end "
+              f"{out['final_pitch_deg']:.0f}° (max {out['max_abs_pitch_deg']:.0f}°)")
+    return 0

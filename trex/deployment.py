@@ -1,0 +1,330 @@
+"""`trex.deploy`: an evolved genome on a Dynamixel servo rig, one tick every 1/60 s.
+
+Order of events (each refusal happens before any torque is enabled): calibration
+validated → genome validated against the calibration's joints → port opened → every
+servo pinged and its model checked → servos configured → Bus Watchdog armed → torque on
+→ ramp and run → torque off, read back (always: at the end, on Ctrl-C, SIGTERM and SIGHUP,
+on a safe stop, on a lost port, on any error).
+
+`DeploySession` is the bring-up, the tick and the stop for one genome on one bus; `deploy`
+and `trex.parity` both run one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from calibration.convert import JointConverter
+from calibration.record import Calibration
+from calibration.scaling import adapt_brain
+from controller.brain import CONTROL_DT, BrainConfig, Controller
+from controller.errors import ConfigError
+from controller.interfaces import BodyState
+from controller.realtime import LoopStats, RealtimeLoop
+from controller.static_body import AttitudeBody, StaticBody
+from hw.bus import BusError, DynamixelBus
+from hw.driver import DriverOptions, DynamixelJoints, SafeStop
+from trex.genomes import read_genome
+
+OUTCOME_COMPLETED, OUTCOME_INTERRUPTED = "completed", "interrupted"
+EXIT_SAFE_STOP = 3
+MAX_DURATION_S = 86_400.0
+MAX_SPEED_RAD_S = 20.0  # goal slew limit; an XL430 turns at most ≈ 6 rad/s
+STOP_SIGNALS = ("SIGTERM", "SIGHUP")  # handled like Ctrl-C
+
+
+class BodySource(Protocol):
+    def body_state(self) -> BodyState: ...
+
+
+def check_range(parameter: str, value: float, low: float, high: float, unit: str = "") -> None:
+    """`low < value <= high` and finite, else a ConfigError naming the parameter."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or \
+            not (math.isfinite(value) and low < value <= high):
+        raise ConfigError(f"{parameter} must be in ({low:g}, {high:g}]{unit}, got {value}")
+
+
+@dataclass(frozen=True)
+class DeployReport:
+    """What a deploy did; `to_dict()` is `trex deploy --json`'s object."""
+
+    ticks: int
+    overruns: int
+    missed_periods: int
+    lateness_p50_ms: float
+    lateness_p99_ms: float
+    lateness_max_ms: float
+    compute_p50_ms: float
+    compute_p99_ms: float
+    compute_max_ms: float
+    outcome: str  # "completed", "interrupted", or the safe stop's reason
+    bus_errors: dict[str, int]
+    goals_outside_limits: int
+    max_temperature_c: float | None
+    min_voltage_v: float | None
+    final_torque: str  # "off" only when every servo read back off
+    unreachable_servos: list[int]
+    dry_run: bool
+    # On time.perf_counter (CLOCK_MONOTONIC on Linux: shared by every process).
+    overrun_log: list[dict[str, Any]] = field(default_factory=list)
+    signal: str | None = None  # the signal that ended the run, if one did
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.outcome in (OUTCOME_COMPLETED, OUTCOME_INTERRUPTED) else EXIT_SAFE_STOP
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        if d["signal"] is None:
+            del d["signal"]
+        return d
+
+
+class DeploySession:
+    """One genome driving one servo chain: bring-up, one tick per period, safe stop.
+
+    `start()` pings, checks the servo models, configures, resets the controller on the
+    present pose, arms the watchdogs and turns torque on; `tick(k)` reads, runs the
+    controller for period k and sends the goals; `close()` turns torque off (or holds) and
+    reads it back. Used as a context manager, `close()` runs on every exit.
+    """
+
+    def __init__(self, bus: DynamixelBus, calibration: Calibration, vector: np.ndarray,
+                 brain: BrainConfig, stance: np.ndarray, body: BodySource,
+                 options: DriverOptions | None = None):
+        self.bus, self.calibration, self.vector = bus, calibration, vector
+        self.brain, self.stance, self.body = brain, stance, body
+        self.options = options or DriverOptions()
+        self.joints: DynamixelJoints | None = None
+        self.controller: Controller | None = None
+        self.enabled = False  # torque writes have begun: errors from here are safe stops
+        self.stop_messages: list[str] = []
+
+    def start(self) -> None:
+        calib = self.calibration
+        models = self.bus.ping_all(list(calib.servo_ids))
+        for j in calib.joints:
+            if models[j.servo_id].name != j.servo_model:
+                raise ConfigError(f"servo {j.servo_id} ({j.joint}) is an "
+                                  f"{models[j.servo_id].name}, the calibration says "
+                                  f"{j.servo_model}")
+        joints = DynamixelJoints(self.bus, JointConverter(calib), models, self.options)
+        self.joints = joints
+        joints.configure()
+        self.controller = Controller(self.vector, self.brain, joints.joint_names, joints.limits,
+                                     self.stance)
+        self.controller.reset(joints.read().positions)
+        self.enabled = True
+        joints.enable()
+
+    def tick(self, period: int) -> np.ndarray:
+        """Period `period` (k/60 s from the start): read, compute, command; the reading."""
+        assert self.joints is not None and self.controller is not None
+        q = self.joints.read().positions
+        targets = self.controller.tick_to(period, self.body.body_state(), q)
+        self.joints.command(targets[0])
+        return q
+
+    def run(self, duration_s: float, loop: RealtimeLoop | None = None,
+            stop: threading.Event | None = None,
+            on_tick: Callable[[int, float], None] | None = None,
+            stats: LoopStats | None = None) -> LoopStats:
+        def step(k: int, now: float) -> None:
+            self.tick(k)
+            if on_tick is not None:
+                on_tick(k, now)
+
+        # A full garbage collection can stall a tick for tens of milliseconds: collect
+        # now, then keep the collector off while the loop runs (the tick allocates little).
+        gc.collect()
+        gc.disable()
+        try:
+            return (loop or RealtimeLoop(CONTROL_DT)).run(
+                step, duration_s=duration_s, stop=stop or threading.Event(), stats=stats)
+        finally:
+            gc.enable()
+
+    def close(self) -> None:
+        """Torque off (or hold) on every servo and read back; health last."""
+        if self.joints is None:
+            return
+        try:
+            self.joints.close()
+        except SafeStop as e:
+            self.stop_messages.append(str(e))
+        with contextlib.suppress(BusError):
+            self.joints.health()
+
+    def __enter__(self) -> DeploySession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def standing_body(model: str, scale: float) -> tuple[np.ndarray, BodyState]:
+    """The model's standing actuator targets and its body state there, at `scale`."""
+    from sim.body import SimSensors, SimWorld
+    from sim.variants import build_variant
+
+    world = SimWorld(build_variant(model, scale=scale))
+    return world.data.ctrl.copy(), SimSensors(world).body_state()
+
+
+def open_body(spec: str, start: BodyState) -> tuple[BodySource, Callable[[], None] | None]:
+    """The body-state source `spec` names (static, imu:PORT, twin:PATH) and its closer."""
+    if spec == "static":
+        return StaticBody(start), None
+    if spec.startswith("imu:") and len(spec) > 4:
+        from hw.imu import SerialImu
+
+        imu = SerialImu(spec[4:])
+        return AttitudeBody(start, imu.attitude), imu.close
+    if spec.startswith("twin"):
+        from hw.body_link import BodyLink
+
+        if not spec.startswith("twin:") or len(spec) == 5:
+            raise ConfigError("body twin needs the body link path: twin:/dev/pts/N (the "
+                              "second line 'trex emulate --plant twin' prints)")
+        link = BodyLink(spec[5:], start)
+        return link, link.close
+    raise ConfigError(f"body {spec!r}: use static, imu:PORT or twin:PATH")
+
+
+@contextlib.contextmanager
+def signals_as_stop(stop: threading.Event, caught: list[str]) -> Iterator[None]:
+    """SIGTERM and SIGHUP set `stop` (the loop ends at its next deadline, torque goes
+    off); the previous handlers come back afterwards. Only the main thread can do this."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {}
+
+    def handler(signum: int, frame: object) -> None:
+        caught.append(signal.Signals(signum).name)
+        stop.set()
+
+    for name in STOP_SIGNALS:
+        sig = getattr(signal, name)
+        previous[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.PathLike[str],
+           baud: int = 1_000_000, duration_s: float = 10.0, body: str = "static",
+           max_speed: float = 3.0, dry_run: bool = False, hold: bool = False,
+           status: Callable[[str], None] | None = None,
+           loop: RealtimeLoop | None = None,
+           stop: threading.Event | None = None) -> DeployReport:
+    """Run `genome` on the servos at `port` for `duration_s`; the report of what happened.
+
+    A safe stop (hardware error, failed bus cycles, a lost port) ends the run with torque
+    off and its reason as the outcome (`report.exit_code` 3); Ctrl-C, SIGTERM and SIGHUP end
+    it as "interrupted". Bad files or settings raise ConfigError before any torque.
+    `status` receives a live status line once a second; `loop` and `stop` are injectable.
+    """
+    check_range("duration_s", duration_s, 0, MAX_DURATION_S, " s")
+    check_range("max_speed", max_speed, 0, MAX_SPEED_RAD_S, " rad/s")
+    from hw.control_table import BAUD_RATES
+
+    if baud not in BAUD_RATES.values():
+        raise ConfigError(f"baud {baud} is not an X-series rate; choose from "
+                          f"{', '.join(str(b) for b in BAUD_RATES.values())}")
+    calib = Calibration.load(calibration)
+    g = read_genome(genome)
+    if list(g.joint_names) != list(calib.joint_names):
+        raise ConfigError(f"{genome} drives joints {list(g.joint_names)} but {calibration} "
+                          f"calibrates {list(calib.joint_names)}; refusing before any torque "
+                          f"is enabled")
+    brain = adapt_brain(g.brain, g.scale, calib.rig_scale)
+    model = "rig" if g.model == "rig" or body.startswith("twin") else g.model
+    stance, start_body = standing_body(model, calib.rig_scale)
+    source, close_source = open_body(body, start_body)
+    stop = stop or threading.Event()
+    caught: list[str] = []
+    stats = LoopStats()
+    outcome = OUTCOME_COMPLETED
+    bus = DynamixelBus(port, baud)
+    session = DeploySession(bus, calib, g.vector, brain, stance, source,
+                            DriverOptions(max_speed_rad_s=max_speed, hold_on_exit=hold,
+                                          dry_run=dry_run))
+    try:
+        with signals_as_stop(stop, caught):
+            try:
+                bus.open()
+                session.start()
+                ticker = _Status(stats, session, status) if status else None
+                session.run(duration_s, loop=loop, stop=stop, stats=stats,
+                            on_tick=ticker.maybe_print if ticker else None)
+                if stats.interrupted or caught:
+                    outcome = OUTCOME_INTERRUPTED
+            except KeyboardInterrupt:
+                outcome = OUTCOME_INTERRUPTED
+            except (SafeStop, BusError) as e:
+                if not session.enabled:
+                    raise  # nothing was energised: a plain refusal, exit 2
+                outcome = str(e)
+            finally:
+                session.close()
+                bus.close()
+    finally:
+        if close_source is not None:
+            close_source()
+    if caught and outcome == OUTCOME_COMPLETED:
+        outcome = OUTCOME_INTERRUPTED
+    joints = session.joints
+    summary = stats.summary()
+    return DeployReport(
+        ticks=stats.ticks, overruns=stats.overruns, missed_periods=stats.missed_periods,
+        **{k: float(summary[k]) for k in ("lateness_p50_ms", "lateness_p99_ms",
+                                          "lateness_max_ms", "compute_p50_ms",
+                                          "compute_p99_ms", "compute_max_ms")},
+        outcome=outcome,
+        bus_errors=dict(joints.bus_errors) if joints else {},
+        goals_outside_limits=joints.goals_outside_limits if joints else 0,
+        max_temperature_c=_num(joints.max_temperature_c) if joints else None,
+        min_voltage_v=_num(joints.min_voltage_v) if joints else None,
+        final_torque=joints.final_torque if joints else "off",
+        unreachable_servos=list(joints.unreachable) if joints else [],
+        dry_run=dry_run,
+        overrun_log=[o._asdict() for o in stats.overrun_log],
+        signal=caught[0] if caught else None)
+
+
+def _num(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+class _Status:
+    """A live status line once a second: tick rate, lateness, bus errors, overruns."""
+
+    def __init__(self, stats: LoopStats, session: DeploySession, out: Callable[[str], None]):
+        self.stats, self.session, self.out = stats, session, out
+        self.last = time.perf_counter()
+        self.last_ticks = 0
+
+    def maybe_print(self, k: int, now: float) -> None:
+        if now - self.last < 1.0:
+            return
+        rate = (self.stats.ticks - self.last_ticks) / (now - self.last)
+        late = self.stats.lateness_s[-60:]
+        joints = self.session.joints
+        errors = sum(joints.bus_errors.values()) if joints else 0
+        self.out(f"{rate:5.1f} Hz  lateness max {1e3 * max(late, default=0):.2f} ms  "
+                 f"bus errors {errors}  overruns {self.stats.overruns}")
+        self.last, self.last_ticks = now, self.stats.ticks

@@ -1,0 +1,165 @@
+"""`trex.emulate`: virtual Dynamixel servos on a pseudo-terminal, for a model or a count.
+
+An `EmulationSpec` says which servos (a count, IDs, or one per joint of a model), what
+moves their shafts (the servo model, or the MuJoCo rig twin), injected faults and the
+bus speed. `emulate()` starts them and is a context manager: inside it `port` is the pty
+a dynamixel-sdk program opens, `calibration_path` a calibration file that matches the
+servos (for a model), and with the twin, `body_path` the pty that streams its body state.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+
+from calibration.record import Calibration
+from controller.errors import ConfigError
+from hw.body_link import BodyStream
+from hw.control_table import BAUD_RATES, MODELS
+from hw.ids import MAX_ID
+from hw.virtual.bus import VirtualBus
+from hw.virtual.chain import VirtualChain
+from hw.virtual.faults import FaultInjector, parse_faults
+from trex.models import calibration_for_model
+from trex.twin import TwinPlant, attach_twin
+
+SERVO_MODELS = tuple(MODELS)
+PLANTS = ("servo", "twin")
+
+
+@dataclass(frozen=True)
+class EmulationSpec:
+    """Which virtual servos to serve and how they behave."""
+
+    servos: int | None = None  # IDs 1..servos, unless `ids` or `model`
+    ids: tuple[int, ...] | None = None
+    servo_model: str = "xl430"
+    model: str | None = None  # one servo per actuated joint of this model
+    plant: str = "servo"  # what moves the shafts: "servo" or the rig "twin"
+    faults: str = ""  # e.g. "drop:0.05@2,overload=100@3" (hw/virtual/faults.py)
+    fault_seed: int = 0
+    baud: int = 1_000_000  # the servos' configured Baud Rate
+    wire_accurate: bool = False  # delay replies by the byte time plus Return Delay Time
+    extra: dict = field(default_factory=dict)
+
+    def check(self) -> None:
+        if self.servo_model not in MODELS:
+            raise ConfigError(f"servo_model {self.servo_model!r}: choose "
+                              f"{' or '.join(SERVO_MODELS)}")
+        if self.plant not in PLANTS:
+            raise ConfigError(f"plant {self.plant!r}: choose servo or twin")
+        if self.plant == "twin" and self.model != "rig":
+            raise ConfigError("plant twin needs model rig (the twin to run)")
+        if self.baud not in BAUD_RATES.values():
+            raise ConfigError(f"baud {self.baud} is not an X-series rate; choose from "
+                              f"{', '.join(str(b) for b in BAUD_RATES.values())}")
+        chosen = sum(x is not None for x in (self.servos, self.ids, self.model))
+        if chosen == 0:
+            raise ConfigError("say which servos: servos N, ids 1,2,… or model NAME")
+        if chosen > 1:
+            raise ConfigError("give one of servos, ids and model, not several")
+        if self.servos is not None and not 1 <= self.servos <= MAX_ID:
+            raise ConfigError(f"servos must be between 1 and {MAX_ID}, got {self.servos}")
+        if self.fault_seed < 0:
+            raise ConfigError(f"fault_seed must be 0 or more, got {self.fault_seed}")
+
+
+def build_chain(spec: EmulationSpec) -> tuple[VirtualChain, Calibration | None]:
+    """The chain a spec describes, and for a model the calibration that matches it."""
+    spec.check()
+    faults = FaultInjector(parse_faults(spec.faults), seed=spec.fault_seed)
+    baud_value = {v: k for k, v in BAUD_RATES.items()}[spec.baud]
+    calib = None
+    if spec.model is not None:
+        calib = calibration_for_model(spec.model, spec.servo_model)
+        models = {j.servo_id: MODELS[j.servo_model] for j in calib.joints}
+        start: dict[int, float] | None = {j.servo_id: j.zero_ticks + 0.0 for j in calib.joints}
+    else:
+        ids = list(spec.ids) if spec.ids is not None else list(range(1, (spec.servos or 0) + 1))
+        models = {i: MODELS[spec.servo_model] for i in ids}
+        start = None
+    named = {i for f in faults.faults if f.ids is not None for i in f.ids}
+    unknown = sorted(named - set(models))
+    if unknown:
+        raise ConfigError(f"faults name servo {unknown[0]}, which is not on the chain "
+                          f"(IDs {', '.join(map(str, sorted(models)))})")
+    chain = VirtualChain(models, faults=faults, start_ticks=start)
+    for s in chain.servos:
+        s.set("baud_rate", baud_value)
+    return chain, calib
+
+
+class Emulation:
+    """Running virtual servos; a context manager (use `emulate()` to make one)."""
+
+    def __init__(self, spec: EmulationSpec, calibration_path: str | os.PathLike[str] | None):
+        self.spec = spec
+        self.chain, self.calibration = build_chain(spec)
+        self.twin: TwinPlant | None = None
+        if spec.plant == "twin":
+            from sim.variants import build_variant
+
+            assert self.calibration is not None  # check(): the twin needs model rig
+            self.twin = attach_twin(self.chain, self.calibration, build_variant("rig"))
+        self._tmp: str | None = None
+        self.calibration_path: str | None = None
+        if self.calibration is not None:
+            if calibration_path is None:
+                self._tmp = tempfile.mkdtemp(prefix="trex-emulate-")
+                calibration_path = os.path.join(self._tmp, "calibration.json")
+            self.calibration.save(calibration_path)
+            self.calibration_path = str(calibration_path)
+        self.bus = VirtualBus(self.chain, wire_accurate=spec.wire_accurate)
+        self.body: BodyStream | None = None
+
+    @property
+    def port(self) -> str:
+        return self.bus.path
+
+    @property
+    def body_path(self) -> str | None:
+        return self.body.path if self.body is not None else None
+
+    def _twin_sample(self):
+        assert self.twin is not None
+        with self.chain.lock:
+            self.chain.plant.advance(self.chain.clock())
+            return self.twin.body_state()
+
+    def __enter__(self) -> Emulation:
+        self.bus.start()
+        if self.twin is not None:
+            self.body = BodyStream(self._twin_sample)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.body is not None:
+            self.body.close()
+        self.bus.stop()
+        if self._tmp is not None:
+            with contextlib.suppress(OSError):
+                shutil.rmtree(self._tmp)
+            self._tmp = None
+
+
+def emulate(model: str | None = None, servos: int | None = None,
+            ids: tuple[int, ...] | list[int] | None = None, servo_model: str = "xl430",
+            plant: str = "servo", faults: str = "", fault_seed: int = 0,
+            baud: int = 1_000_000, wire_accurate: bool = False,
+            calibration_path: str | os.PathLike[str] | None = None) -> Emulation:
+    """Virtual servos for `model` (one per joint, and a matching calibration file at
+    `calibration_path`, or in a temporary folder removed on exit) or for `servos` / `ids`.
+
+        with trex.emulate(model="tail") as chain:
+            trex.deploy(port=chain.port, calibration=chain.calibration_path, ...)
+    """
+    spec = EmulationSpec(servos=servos, ids=None if ids is None else tuple(ids),
+                         servo_model=servo_model, model=model, plant=plant, faults=faults,
+                         fault_seed=fault_seed, baud=baud, wire_accurate=wire_accurate)
+    return Emulation(spec, calibration_path)

@@ -1,0 +1,60 @@
+"""Genome files as the rest of the system uses them: vector, brain, model, scale, episode.
+
+`controller.genome` reads and checks the file's vector and metadata; this adds what the
+metadata's `extra` table means to a replay, a deploy or a parity run, each field checked
+(a genome is a user's file, not trusted code), so every command reads it one way.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller import genome as genome_io
+from controller.brain import BrainConfig, brain_from_dict
+from controller.errors import GenomeError, TrexError
+
+DEFAULT_STEPS = 3000  # Table 1's episode, for genomes that do not record theirs
+MAX_STEPS = 10_000_000
+
+
+@dataclass(frozen=True)
+class GenomeFile:
+    """One genome file, read and checked."""
+
+    path: str
+    vector: np.ndarray  # (81,)
+    meta: genome_io.GenomeMeta
+    brain: BrainConfig
+    model: str  # the model it was evolved for
+    scale: float  # the length scale it was evolved at (1 = full size)
+    steps: int  # its evolution's episode length, ticks
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(self.meta.joint_names)
+
+
+def read_genome(path: str | os.PathLike[str], model: str | None = None,
+                joint_names: tuple[str, ...] | list[str] | None = None) -> GenomeFile:
+    """Read a genome file; refuse one that is malformed or meant for another body."""
+    where = str(path)
+    vec, meta = genome_io.load(path, model=model, joint_names=joint_names)
+    extra = meta.extra
+    scale = extra.get("scale", 1.0)
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or \
+            not math.isfinite(scale) or not 0.001 <= scale <= 10:
+        raise GenomeError(f"{where}: metadata extra.scale must be a number in [0.001, 10], "
+                          f"got {scale!r}")
+    steps = extra.get("steps", DEFAULT_STEPS)
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+        raise GenomeError(f"{where}: metadata extra.steps must be a whole number in "
+                          f"[1, {MAX_STEPS}], got {steps!r}")
+    try:
+        brain = brain_from_dict(extra.get("brain", {}), "extra.brain")
+    except TrexError as e:
+        raise GenomeError(f"{where}: metadata {e}") from None
+    return GenomeFile(where, vec, meta, brain, meta.model, float(scale), steps)

@@ -1,0 +1,173 @@
+"""`trex.parity`: one genome on the rig model directly, and through the whole deployment path.
+
+(a) the rig model stepped by `SimJoints`, the controller called every 1/60 s tick;
+(b) the same genome through `trex deploy`'s path — dynamixel-sdk, a pseudo-terminal, the
+Protocol 2.0 virtual servos — whose plant is the same rig model (the twin) running on the
+wall clock or on the control loop's deadlines. The report compares the two joint
+trajectories tick by tick.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from calibration.record import Calibration
+from calibration.scaling import adapt_brain
+from controller.brain import CONTROL_DT, BrainConfig
+from controller.errors import ConfigError
+from controller.interfaces import BodyState
+from controller.realtime import LoopStats, RealtimeLoop
+from hw.bus import DynamixelBus
+from hw.control_table import MODELS
+from hw.driver import DriverOptions
+from hw.virtual.bus import VirtualBus
+from hw.virtual.chain import VirtualChain
+from sim.builder import BuiltModel
+from trex.deployment import DeploySession, check_range
+from trex.genomes import read_genome
+from trex.models import calibration_for_model
+from trex.twin import TwinPlant, attach_twin
+
+CLOCKS = ("wall", "loop")
+MAX_SECONDS = 600.0
+MIN_SECONDS = 0.5  # fewer ticks than the ramp compare nothing but the start pose
+
+
+@dataclass(frozen=True)
+class ParityReport:
+    """Direct simulation vs the deployment path; `to_dict()` is `trex parity --json`'s."""
+
+    seconds: float
+    ticks_compared: int
+    joint_rms_deg: float
+    joint_max_deg: float
+    per_joint_rms_deg: dict[str, float]
+    final_body_difference_m: float
+    deploy_overruns: int
+    clock: str
+    genome: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class LoopClock:
+    """The control loop's time for the twin: deadline k reads as k periods, however late
+    the host really got there (a paused host then pauses the physics too)."""
+
+    def __init__(self, period_s: float = CONTROL_DT):
+        self.period, self.now = period_s, 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def at_period(self, k: int) -> None:
+        self.now = k * self.period
+
+
+class _LockedTwin:
+    """The twin's body state, read under the chain's lock (the servo thread steps it)."""
+
+    def __init__(self, chain: VirtualChain, twin: TwinPlant):
+        self.chain, self.twin = chain, twin
+
+    def body_state(self) -> BodyState:
+        with self.chain.lock:
+            return self.twin.body_state()
+
+
+def direct(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, ticks: int
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """(joint trajectory (ticks, 6), final torso position) of the rig model stepped alone."""
+    from sim.body import SimWorld
+    from sim.single_body import SingleBody
+
+    world = SimWorld(built)
+    traj = SingleBody(world, vec, brain).run(ticks)
+    return traj, world.torso_position()
+
+
+def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Calibration,
+             ticks: int, max_speed: float, clock: str = "wall",
+             loop: RealtimeLoop | None = None,
+             on_tick: Callable[[int], None] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, LoopStats]:
+    """The same genome through the deployment path on the twin; rows of ticks the loop
+    skipped (overruns) stay NaN. `on_tick(k)` runs before each tick (tests inject a stall)."""
+    loop_clock = LoopClock() if clock == "loop" else None
+    chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints},
+                         clock=loop_clock or time.monotonic)
+    twin = attach_twin(chain, calib, built)
+    # The host loop and the virtual servos' thread share this process's GIL; a short
+    # switch interval hands it over within 0.1 ms instead of Python's default 5 ms.
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    traj = np.full((ticks, len(calib.joints)), np.nan)
+    try:
+        with VirtualBus(chain) as vbus:
+            bus = DynamixelBus(vbus.path)
+            bus.open()
+            session = DeploySession(bus, calib, vec, brain, twin.world.data.ctrl.copy(),
+                                    _LockedTwin(chain, twin),
+                                    DriverOptions(max_speed_rad_s=max_speed))
+            try:
+                session.start()
+
+                def step(k: int, now: float) -> None:  # k: the deadline's index, k/60 s
+                    if loop_clock is not None:
+                        loop_clock.at_period(k)
+                    if on_tick is not None:
+                        on_tick(k)
+                    q = session.tick(k)
+                    if k < ticks:
+                        traj[k] = q
+
+                stats = (loop or RealtimeLoop(CONTROL_DT)).run(
+                    step, duration_s=ticks * CONTROL_DT, stop=threading.Event())
+                with chain.lock:
+                    torso = twin.world.torso_position()
+            finally:
+                session.close()
+                bus.close()
+    finally:
+        sys.setswitchinterval(switch)
+    return traj, torso, stats
+
+
+def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: float = 6.0,
+           clock: str = "wall", loop: RealtimeLoop | None = None,
+           on_tick: Callable[[int], None] | None = None) -> ParityReport:
+    """Run `genome` on the rig model directly and through the deployment path on the twin
+    for `seconds`; the joint-trajectory difference. `clock` is the twin's time ("wall" as a
+    rig would, "loop": the loop's deadlines); `loop` and `on_tick` are injectable."""
+    from sim.variants import build_variant
+
+    check_range("seconds", seconds, MIN_SECONDS - 1e-12, MAX_SECONDS, " s")
+    check_range("max_speed", max_speed, 0, 20.0, " rad/s")
+    if clock not in CLOCKS:
+        raise ConfigError(f"clock {clock!r}: choose wall or loop")
+    built = build_variant("rig")
+    g = read_genome(genome, joint_names=built.joint_names)
+    calib = calibration_for_model("rig")
+    brain = adapt_brain(g.brain, g.scale, calib.rig_scale)
+    ticks = round(seconds / CONTROL_DT)
+    a, torso_a = direct(built, g.vector, brain, ticks)
+    b, torso_b, stats = deployed(built, g.vector, brain, calib, ticks, max_speed, clock,
+                                 loop, on_tick)
+    seen = ~np.isnan(b).any(axis=1)  # ticks the deployment loop skipped are not compared
+    diff = np.degrees(b[seen] - a[seen])
+    per_joint = np.sqrt(np.mean(diff**2, axis=0))
+    return ParityReport(
+        seconds=seconds, ticks_compared=int(seen.sum()),
+        joint_rms_deg=float(np.sqrt(np.mean(diff**2))),
+        joint_max_deg=float(np.max(np.abs(diff))),
+        per_joint_rms_deg=dict(zip(built.joint_names, per_joint.tolist(), strict=True)),
+        final_body_difference_m=float(np.linalg.norm(torso_b - torso_a)),
+        deploy_overruns=stats.overruns, clock=clock, genome=str(genome))
