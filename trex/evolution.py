@@ -1,74 +1,45 @@
-"""One evolution run in a folder: config, history, checkpoint, best genome, plot.
+"""One evolution run: an optimiser against an evaluation, one generation at a time.
 
-Also the run's configuration (`RunConfig`, read back from a folder's `config.toml` or a
-preset) and `evolve()`, which wires a model, an evaluator (local threads or Ray) and an
-optimiser into a run: what `trex evolve` calls.
-
-The folder holds ``config.toml`` (what the run is), ``history.csv`` (one row per
-generation), ``checkpoint.npz`` (written atomically after every generation),
-``best.npz`` (the best genome so far, a normal genome file) and ``fitness.png``.
-`--resume` reloads the checkpoint and continues; the physics is deterministic and the
-optimiser's random state is in the checkpoint, so a resumed run ends with exactly the
-history and result of an uninterrupted one.
+`evolve()` wires a model, an evaluator (local threads or Ray) and an optimiser into a run
+in a folder (trex/run_folder.py: config, checkpoint, history, best genome, plot): what
+`trex evolve` calls. The physics is deterministic and the optimiser's random state is in
+the checkpoint, so a resumed run — after Ctrl-C, SIGTERM or a kill at any instant — ends
+with exactly the history and result of an uninterrupted one.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 import math
 import os
 import sys
 import time
-import zipfile
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from controller import genome as genome_io
-from controller.atomic import atomic_path, write_text_atomic
-from controller.brain import BrainConfig, brain_from_dict, brain_to_dict
-from controller.errors import ConfigError, FileFormatError, TrexError
+from controller.atomic import atomic_path
+from controller.errors import ConfigError, FileFormatError
 from controller.evolution.cmaes import CmaEs
 from controller.evolution.ga import GaConfig, GeneticAlgorithm
+from trex.run_config import (
+    PRESETS,
+    QUICK,
+    RunConfig,
+    config_from_dict,
+    differences,
+    environment_workers,
+    load_config,
+    merge_settings,
+    toml_safe,
+)
+from trex.run_folder import Checkpoint, RunFolder
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
-HISTORY_COLUMNS = ("generation", "best", "mean", "std", "best_so_far", "evaluations",
-                   "physics_steps", "wall_s")
-CHECKPOINT = "checkpoint.npz"
-# Settings that define the run; the rest (workers, backend, generations) may change on resume.
-IDENTITY = ("model", "scale", "optimizer", "population", "steps", "seed", "early_stop",
-            "ga", "brain")
-
-
-@dataclass
-class RunConfig:
-    model: str = "tail"
-    scale: float = 1.0
-    optimizer: str = "rex"
-    population: int = 200
-    generations: int = 600
-    steps: int = 3000
-    seed: int = 0
-    workers: int = 2
-    early_stop: bool = False
-    backend: str = "local"
-    ga: dict = field(default_factory=lambda: asdict(GaConfig()))
-    brain: dict = field(default_factory=lambda: brain_to_dict(BrainConfig()))
-
-    def identity(self) -> dict:
-        d = asdict(self)
-        return {k: d[k] for k in IDENTITY}
-
-    def brain_config(self) -> BrainConfig:
-        return brain_from_dict(self.brain)
+__all__ = ["PRESETS", "QUICK", "EvolutionInterrupted", "EvolutionRun", "EvolveSummary",
+           "Progress", "RunConfig", "config_from_dict", "default_out", "environment_workers",
+           "evolve", "load_config", "merge_settings"]
 
 
 def make_optimizer(cfg: RunConfig, lower: np.ndarray, upper: np.ndarray):
@@ -80,23 +51,20 @@ def make_optimizer(cfg: RunConfig, lower: np.ndarray, upper: np.ndarray):
     raise ConfigError(f"unknown optimizer {cfg.optimizer!r}; choose rex or cmaes")
 
 
-def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
-    out = []
-    for k in sorted(set(a) | set(b)):
-        va, vb = a.get(k), b.get(k)
-        if isinstance(va, dict) and isinstance(vb, dict):
-            out += _differences(va, vb, f"{prefix}{k}.")
-        elif va != vb:
-            out.append(f"{prefix}{k}: run has {va!r}, now {vb!r}")
-    return out
-
-
 class EvolutionRun:
-    """Drives an optimiser against an evaluation function, one generation at a time."""
+    """Drives an optimiser against an evaluation function, one generation at a time.
 
-    def __init__(self, out: Path, cfg: RunConfig, joint_names: tuple[str, ...],
+    The folder must be held (`RunFolder.acquire`) by the caller for the run's life.
+    Fresh: the folder must hold no run yet. Resume: its config must be this run's, its
+    checkpoint (if any: a run killed in generation 1 has none) is checked against it,
+    leftovers are deleted and the derived files rewritten — all before a generation runs.
+    """
+
+    def __init__(self, out: Path | RunFolder, cfg: RunConfig, joint_names: tuple[str, ...],
                  evaluate: Callable[[np.ndarray], tuple[np.ndarray, int]], resume: bool):
-        self.out, self.cfg, self.joint_names, self.evaluate = Path(out), cfg, joint_names, evaluate
+        self.folder = out if isinstance(out, RunFolder) else RunFolder(out)
+        self.out, self.cfg, self.joint_names = self.folder.path, cfg, joint_names
+        self.evaluate = evaluate
         lower, upper = genome_io.bounds()
         self.opt = make_optimizer(cfg, lower, upper)
         self.history: list[dict] = []
@@ -113,65 +81,54 @@ class EvolutionRun:
 
     # -- folder ---------------------------------------------------------------------
     def _start(self) -> None:
-        if self.out.exists() and any(self.out.iterdir()):
+        if self.folder.path.is_dir() and self.folder.holds_files():
             raise ConfigError(f"{self.out} already holds files; continue it with resume "
                               f"(--resume) or choose another out folder")
-        try:
-            self.out.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise ConfigError(f"cannot create {self.out}: {e.strerror}") from None
-        import tomli_w
-
-        write_text_atomic(self.out / "config.toml", tomli_w.dumps(_toml_safe(asdict(self.cfg))))
+        self.folder.mark_held()
+        self.folder.write_config(toml_safe(asdict(self.cfg)))
 
     def _load(self) -> None:
-        path = self.out / CHECKPOINT
-        if not path.is_file():
-            raise FileFormatError(f"{path}: no checkpoint to resume from; start the run "
-                                  f"without resume (--resume)")
+        if not self.folder.file("config.toml").is_file():
+            raise FileFormatError(f"{self.out}: no run to resume (no config.toml); start the "
+                                  f"run without resume (--resume)")
+        saved = self.folder.read_config()
         try:
-            saved = tomllib.loads((self.out / "config.toml").read_text())
-        except (OSError, tomllib.TOMLDecodeError) as e:
-            raise FileFormatError(f"{self.out / 'config.toml'}: unreadable ({e})") from None
-        diffs = _differences(RunConfig(**{**asdict(RunConfig()), **saved}).identity(),
-                             self.cfg.identity())
+            before = config_from_dict(saved, str(self.folder.file("config.toml")))
+        except ConfigError as e:
+            raise FileFormatError(str(e)) from None
+        diffs = differences(before.identity(), self.cfg.identity())
         if diffs:
             raise ConfigError(f"resume: {self.out} is a different run ({'; '.join(diffs)})")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-            meta = json.loads(str(data.pop("meta")))
-            opt_state = {k[4:]: v for k, v in data.items() if k.startswith("opt_")}
-            self.opt.restore(opt_state)
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError,
-                EOFError) as e:
-            raise FileFormatError(f"{path}: corrupt or truncated checkpoint ({e}); it was not "
-                                  f"used. Restore it or start afresh in another folder") from None
-        self.history = meta["history"]
-        self.evaluations, self.physics_steps = meta["evaluations"], meta["physics_steps"]
-        self.wall_before = meta["wall_s"]
-        self.best_fitness = meta["best_fitness"]
-        self.best_genome = np.asarray(data["best_genome"], dtype=float)
+        cp = self.folder.read_checkpoint(self.cfg.population, self.cfg.optimizer)
+        if cp is not None:
+            try:
+                self.opt.restore(cp.optimizer)
+            except (ValueError, KeyError, TypeError, IndexError) as e:
+                raise FileFormatError(f"{self.folder.file('checkpoint.npz')}: the optimiser's "
+                                      f"state does not load ({type(e).__name__}); it was not "
+                                      f"used") from None
+        self.folder.mark_held()
+        self.folder.clean()
+        if cp is None:  # killed before its first generation: start from the beginning
+            return
+        self.history = cp.history
+        self.evaluations, self.physics_steps = cp.evaluations, cp.physics_steps
+        self.wall_before = cp.wall_s
+        self.best_fitness, self.best_genome = cp.best_fitness, cp.best_genome
+        self.folder.derive(cp, self._best_meta())
 
-    def _save(self) -> None:
-        assert self.best_genome is not None, "saved before the first generation"
-        meta = {"history": self.history, "evaluations": self.evaluations,
-                "physics_steps": self.physics_steps, "wall_s": self.wall_s(),
-                "best_fitness": self.best_fitness, "generation": len(self.history)}
-        arrays = {f"opt_{k}": v for k, v in self.opt.state().items()}
-        with atomic_path(self.out / CHECKPOINT, suffix=".npz") as tmp, open(tmp, "wb") as f:
-            np.savez(f, meta=np.array(json.dumps(meta)), best_genome=self.best_genome,
-                     **arrays)
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=HISTORY_COLUMNS, lineterminator="\n")
-        w.writeheader()
-        w.writerows(self.history)
-        write_text_atomic(self.out / "history.csv", buf.getvalue())
-        genome_io.save(self.out / "best.npz", self.best_genome, genome_io.GenomeMeta(
+    def _best_meta(self) -> genome_io.GenomeMeta:
+        return genome_io.GenomeMeta(
             model=self.cfg.model, joint_names=list(self.joint_names),
             fitness=self.best_fitness, seed=self.cfg.seed,
             extra={"optimizer": self.cfg.optimizer, "generation": len(self.history),
-                   "steps": self.cfg.steps, "scale": self.cfg.scale, "brain": self.cfg.brain}))
+                   "steps": self.cfg.steps, "scale": self.cfg.scale, "brain": self.cfg.brain})
+
+    def _save(self) -> None:
+        assert self.best_genome is not None, "saved before the first generation"
+        cp = Checkpoint(self.history, self.evaluations, self.physics_steps, self.wall_s(),
+                        self.best_fitness, self.best_genome, self.opt.state())
+        self.folder.commit(cp, self._best_meta())
 
     # -- loop -----------------------------------------------------------------------
     def wall_s(self) -> float:
@@ -234,11 +191,6 @@ class EvolutionRun:
         plt.close(fig)
 
 
-def _toml_safe(d: dict) -> dict:
-    """TOML has no null: drop None values (their defaults are restored on load)."""
-    return {k: _toml_safe(v) if isinstance(v, dict) else v for k, v in d.items() if v is not None}
-
-
 class Progress:
     """One status line per generation: best, mean, physics steps/s and ETA."""
 
@@ -280,105 +232,6 @@ def default_out(model: str) -> Path:
         i += 1
         path = Path(f"{base}-{i}")
     return path
-
-
-def environment_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-               else os.cpu_count() or 1)
-
-
-# -- configurations -----------------------------------------------------------------------
-# A bare `trex evolve` is a quick demonstration that finishes in about a minute on 2 cores.
-QUICK = {"model": "tail", "population": 60, "generations": 25, "steps": 1200}
-# Table 1 of the paper, exactly (docs/evolution.md explains the reading of its rates).
-PRESETS: dict[str, dict] = {
-    "quick": dict(QUICK),
-    "paper": {"model": "tail", "population": 200, "generations": 600, "steps": 3000,
-              "ga": {"mutation_rate": 0.1, "selection_rate": 0.1}},
-}
-# (parameter, low, high) for the whole numbers of a configuration.
-LIMITS = (("population", 4, 100_000), ("generations", 1, 1_000_000),
-          ("steps", 1, 10_000_000), ("seed", 0, 2**63 - 1), ("workers", 1, 1024))
-
-
-def _field_types() -> dict[str, type]:
-    return {"model": str, "scale": float, "optimizer": str, "population": int,
-            "generations": int, "steps": int, "seed": int, "workers": int,
-            "early_stop": bool, "backend": str, "ga": dict, "brain": dict}
-
-
-def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
-    """A RunConfig from plain data (a config.toml, a preset, a notebook's dict), checked
-    key by key: an unknown key or a bad value is refused with the key's name."""
-    from sim.variants import morphology
-
-    at = f"{where}: " if where else ""
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{at}expected a table of settings")
-    types = _field_types()
-    for key, value in raw.items():
-        if key not in types:
-            raise ConfigError(f"{at}unknown key {key!r}; known: {', '.join(types)}")
-        want = types[key]
-        ok = (isinstance(value, bool) if want is bool else
-              isinstance(value, int | float) and not isinstance(value, bool) if want is float
-              else isinstance(value, int) and not isinstance(value, bool) if want is int
-              else isinstance(value, want))
-        if not ok:
-            raise ConfigError(f"{at}{key} must be a {want.__name__}, got {value!r}")
-    d = {**asdict(RunConfig()), **raw}
-    if "scale" not in raw:
-        d["scale"] = morphology(d["model"]).default_scale  # the rig evolves at its own 1:20
-    morphology(d["model"])
-    for key, lo, hi in LIMITS:
-        if not lo <= d[key] <= hi:
-            raise ConfigError(f"{at}{key} must be between {lo} and {hi}, got {d[key]}")
-    if not (math.isfinite(d["scale"]) and 0.001 <= d["scale"] <= 10):
-        raise ConfigError(f"{at}scale must be in [0.001, 10], got {d['scale']}")
-    if d["optimizer"] not in ("rex", "cmaes"):
-        raise ConfigError(f"{at}optimizer must be rex or cmaes, got {d['optimizer']!r}")
-    if d["backend"] not in ("local", "ray"):
-        raise ConfigError(f"{at}backend must be local or ray, got {d['backend']!r}")
-    ga = {**asdict(GaConfig()), **raw.get("ga", {})}
-    known_ga = set(asdict(GaConfig()))
-    for key in ga:
-        if key not in known_ga:
-            raise ConfigError(f"{at}unknown key ga.{key}; known: {', '.join(known_ga)}")
-    ga.pop("population")
-    try:
-        GaConfig(**ga, population=d["population"])
-        brain_from_dict(d["brain"], "brain")
-    except TypeError as e:
-        raise ConfigError(f"{at}ga: {e}") from None
-    except TrexError as e:
-        raise ConfigError(f"{at}{e}") from None
-    d["ga"] = ga
-    return RunConfig(**d)
-
-
-def load_config(path: str | os.PathLike[str]) -> dict:
-    """The settings a TOML file holds (a run folder's config.toml, or a user's own)."""
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise FileFormatError(f"{path}: no such configuration file") from None
-    except IsADirectoryError:
-        raise FileFormatError(f"{path}: is a folder; give its config.toml") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-        raise FileFormatError(f"{path}: not a TOML configuration ({e})") from None
-
-
-def merge_settings(*layers: dict) -> dict:
-    """Later layers override earlier ones; the `ga` and `brain` tables merge key by key."""
-    out: dict = {}
-    for layer in layers:
-        for k, v in layer.items():
-            if k in ("ga", "brain") and isinstance(v, dict) and isinstance(out.get(k), dict):
-                out[k] = {**out[k], **v}
-            else:
-                out[k] = v
-    return out
 
 
 # -- the run --------------------------------------------------------------------------------
@@ -439,10 +292,12 @@ def evolve(config: RunConfig | dict | str | os.PathLike[str] | None = None,
     """
     from sim.variants import build_variant
 
-    if config is None:
+    if config is None and resume and out is not None and (Path(out) / "config.toml").is_file():
+        cfg = config_from_dict(load_config(Path(out) / "config.toml"))  # the run as it was
+    elif config is None:
         cfg = config_from_dict(dict(QUICK))
     elif isinstance(config, RunConfig):
-        cfg = config_from_dict(_toml_safe(asdict(config)))
+        cfg = config_from_dict(toml_safe(asdict(config)))
     elif isinstance(config, dict):
         cfg = config_from_dict(config)
     else:
@@ -453,13 +308,14 @@ def evolve(config: RunConfig | dict | str | os.PathLike[str] | None = None,
     built = build_variant(cfg.model, scale=cfg.scale)
     evaluation, close = make_evaluation(cfg, address)
     try:
-        run = EvolutionRun(folder, cfg, built.joint_names, evaluation, resume=resume)
-        if started is not None:
-            started(folder)
-        try:
-            summary = run.run(progress)
-        except KeyboardInterrupt:
-            raise EvolutionInterrupted(len(run.history), folder, cfg.generations) from None
+        with RunFolder(folder).held() as held:
+            run = EvolutionRun(held, cfg, built.joint_names, evaluation, resume=resume)
+            if started is not None:
+                started(folder)
+            try:
+                summary = run.run(progress)
+            except KeyboardInterrupt:
+                raise EvolutionInterrupted(len(run.history), folder, cfg.generations) from None
     finally:
         close()
     return EvolveSummary(**summary)

@@ -6,6 +6,7 @@ import argparse
 import json
 import signal
 import sys
+from pathlib import Path
 
 FLAGS = {"population": "--population", "generations": "--generations", "steps": "--steps",
          "seed": "--seed", "workers": "--workers", "out": "--out", "resume": "--resume",
@@ -57,9 +58,13 @@ def settings(args: argparse.Namespace) -> tuple[bool, dict]:
     if args.out == "":
         raise ConfigError("--out '': give a folder name")
     base: dict
+    folder_config = Path(args.out) / "config.toml" if args.out else None
     if args.config:
         base = load_config(args.config)
         quick = False
+    elif args.resume and folder_config is not None and folder_config.is_file() \
+            and not args.preset:
+        base, quick = load_config(folder_config), False  # continue the run as it was
     elif args.preset:
         base, quick = PRESETS[args.preset], args.preset == "quick"
     else:
@@ -74,8 +79,6 @@ def settings(args: argparse.Namespace) -> tuple[bool, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from controller.errors import ConfigError
     from trex.evolution import (
         EvolutionInterrupted,
@@ -102,8 +105,7 @@ def run(args: argparse.Namespace) -> int:
                                                       file=sys.stderr))
     except EvolutionInterrupted as e:
         print(f"\ntrex evolve: interrupted after generation {e.generation}; checkpoint in "
-              f"{e.out}; continue with: trex evolve --config {e.out}/config.toml --out "
-              f"{e.out} --resume", file=sys.stderr)
+              f"{e.out}; continue with: trex evolve --out {e.out} --resume", file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)

@@ -1,0 +1,165 @@
+"""What an evolution run is: its settings, checked, from a dict, a TOML file or a preset.
+
+A run folder's `config.toml` holds a `RunConfig`; `trex evolve --config FILE` (and
+`trex.evolve(FILE)`) reruns it, flags overriding it. `IDENTITY` names the settings that
+define a run: a resume must match them (the others — workers, backend, generations — may
+change).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict, dataclass, field
+
+from controller.brain import BrainConfig, brain_from_dict, brain_to_dict
+from controller.errors import ConfigError, FileFormatError, TrexError
+from controller.evolution.ga import GaConfig
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+IDENTITY = ("model", "scale", "optimizer", "population", "steps", "seed", "early_stop",
+            "ga", "brain")
+
+
+@dataclass
+class RunConfig:
+    model: str = "tail"
+    scale: float = 1.0
+    optimizer: str = "rex"
+    population: int = 200
+    generations: int = 600
+    steps: int = 3000
+    seed: int = 0
+    workers: int = 2
+    early_stop: bool = False
+    backend: str = "local"
+    ga: dict = field(default_factory=lambda: asdict(GaConfig()))
+    brain: dict = field(default_factory=lambda: brain_to_dict(BrainConfig()))
+
+    def identity(self) -> dict:
+        d = asdict(self)
+        return {k: d[k] for k in IDENTITY}
+
+    def brain_config(self) -> BrainConfig:
+        return brain_from_dict(self.brain)
+
+
+def differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += differences(va, vb, f"{prefix}{k}.")
+        elif va != vb:
+            out.append(f"{prefix}{k}: run has {va!r}, now {vb!r}")
+    return out
+
+
+def toml_safe(d: dict) -> dict:
+    """TOML has no null: drop None values (their defaults are restored on load)."""
+    return {k: toml_safe(v) if isinstance(v, dict) else v for k, v in d.items() if v is not None}
+
+
+def environment_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+               else os.cpu_count() or 1)
+
+
+# -- configurations -----------------------------------------------------------------------
+# A bare `trex evolve` is a quick demonstration that finishes in about a minute on 2 cores.
+QUICK = {"model": "tail", "population": 60, "generations": 25, "steps": 1200}
+# Table 1 of the paper, exactly (docs/evolution.md explains the reading of its rates).
+PRESETS: dict[str, dict] = {
+    "quick": dict(QUICK),
+    "paper": {"model": "tail", "population": 200, "generations": 600, "steps": 3000,
+              "ga": {"mutation_rate": 0.1, "selection_rate": 0.1}},
+}
+# (parameter, low, high) for the whole numbers of a configuration.
+LIMITS = (("population", 4, 100_000), ("generations", 1, 1_000_000),
+          ("steps", 1, 10_000_000), ("seed", 0, 2**63 - 1), ("workers", 1, 1024))
+
+
+def _field_types() -> dict[str, type]:
+    return {"model": str, "scale": float, "optimizer": str, "population": int,
+            "generations": int, "steps": int, "seed": int, "workers": int,
+            "early_stop": bool, "backend": str, "ga": dict, "brain": dict}
+
+
+def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
+    """A RunConfig from plain data (a config.toml, a preset, a notebook's dict), checked
+    key by key: an unknown key or a bad value is refused with the key's name."""
+    from sim.variants import morphology
+
+    at = f"{where}: " if where else ""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{at}expected a table of settings")
+    types = _field_types()
+    for key, value in raw.items():
+        if key not in types:
+            raise ConfigError(f"{at}unknown key {key!r}; known: {', '.join(types)}")
+        want = types[key]
+        ok = (isinstance(value, bool) if want is bool else
+              isinstance(value, int | float) and not isinstance(value, bool) if want is float
+              else isinstance(value, int) and not isinstance(value, bool) if want is int
+              else isinstance(value, want))
+        if not ok:
+            raise ConfigError(f"{at}{key} must be a {want.__name__}, got {value!r}")
+    d = {**asdict(RunConfig()), **raw}
+    if "scale" not in raw:
+        d["scale"] = morphology(d["model"]).default_scale  # the rig evolves at its own 1:20
+    morphology(d["model"])
+    for key, lo, hi in LIMITS:
+        if not lo <= d[key] <= hi:
+            raise ConfigError(f"{at}{key} must be between {lo} and {hi}, got {d[key]}")
+    if not (math.isfinite(d["scale"]) and 0.001 <= d["scale"] <= 10):
+        raise ConfigError(f"{at}scale must be in [0.001, 10], got {d['scale']}")
+    if d["optimizer"] not in ("rex", "cmaes"):
+        raise ConfigError(f"{at}optimizer must be rex or cmaes, got {d['optimizer']!r}")
+    if d["backend"] not in ("local", "ray"):
+        raise ConfigError(f"{at}backend must be local or ray, got {d['backend']!r}")
+    ga = {**asdict(GaConfig()), **raw.get("ga", {})}
+    known_ga = set(asdict(GaConfig()))
+    for key in ga:
+        if key not in known_ga:
+            raise ConfigError(f"{at}unknown key ga.{key}; known: {', '.join(known_ga)}")
+    ga.pop("population")
+    try:
+        GaConfig(**ga, population=d["population"])
+        brain_from_dict(d["brain"], "brain")
+    except TypeError as e:
+        raise ConfigError(f"{at}ga: {e}") from None
+    except TrexError as e:
+        raise ConfigError(f"{at}{e}") from None
+    d["ga"] = ga
+    return RunConfig(**d)
+
+
+def load_config(path: str | os.PathLike[str]) -> dict:
+    """The settings a TOML file holds (a run folder's config.toml, or a user's own)."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise FileFormatError(f"{path}: no such configuration file") from None
+    except IsADirectoryError:
+        raise FileFormatError(f"{path}: is a folder; give its config.toml") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise FileFormatError(f"{path}: not a TOML configuration ({e})") from None
+
+
+def merge_settings(*layers: dict) -> dict:
+    """Later layers override earlier ones; the `ga` and `brain` tables merge key by key."""
+    out: dict = {}
+    for layer in layers:
+        for k, v in layer.items():
+            if k in ("ga", "brain") and isinstance(v, dict) and isinstance(out.get(k), dict):
+                out[k] = {**out[k], **v}
+            else:
+                out[k] = v
+    return out
+
+
