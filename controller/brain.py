@@ -48,6 +48,13 @@ PARAMETERS: dict[str, tuple[float, tuple[float, float]]] = {
     "output_gain": (1.0, (0.5, 2.0)),  # × on the oscillating part of every target
 }
 DEFAULT_OUTPUTS: tuple[str, ...] = ("u_left", "u_right", "rate_scale", "hip_offset")
+# The range every BrainConfig number must lie in: wide enough for any sane experiment, and
+# closed, so a file cannot hand the servos a gain of 1e300 (POSITIVE ones exclude 0).
+BOUNDS: dict[str, tuple[float, float]] = {
+    "t_r": (0, 1e3), "t_a": (0, 1e3), "a": (0, 100), "c": (0, 100),
+    "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
+    "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4)}
+POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m")
 
 
 @dataclass(frozen=True)
@@ -75,12 +82,13 @@ class BrainConfig:
                 continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ConfigError(f"brain.{f.name} must be a finite number, got {v!r}")
-        for name in ("t_r", "t_a", "temperature", "dt", "distance_scale_m"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"brain.{name} must be above 0, got {getattr(self, name)}")
-        if self.dt > 1.0 or self.ramp_s < 0:
-            raise ConfigError(f"brain.dt must be in (0, 1] s and brain.ramp_s ≥ 0, got "
-                              f"{self.dt} and {self.ramp_s}")
+        for name, (lo, hi) in BOUNDS.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi or (lo == 0 and name in POSITIVE and v == 0):
+                raise ConfigError(f"brain.{name} must be "
+                                  f"{'above 0 and at most' if name in POSITIVE else 'in'} "
+                                  f"{'' if name in POSITIVE else f'[{lo:g}, '}{hi:g}"
+                                  f"{'' if name in POSITIVE else ']'}, got {v}")
         for name, r in self.ranges.items():
             lo, hi = r
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):

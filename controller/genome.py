@@ -138,8 +138,18 @@ def load(
     if not os.path.isfile(path):
         raise GenomeError(f"{where}: no such genome file")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if not hasattr(z, "files") or not {"genome", "meta"} <= set(z.files):
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        why = ("an empty file" if os.path.getsize(path) == 0 else
+               "not an .npz archive" if isinstance(e, ValueError | zipfile.BadZipFile)
+               else type(e).__name__)
+        raise GenomeError(f"{where}: not a trex-gait genome file ({why})") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise GenomeError(f"{where}: a single .npy array, not a trex-gait genome file (an "
+                          f".npz with 'genome' and 'meta')")
+    try:
+        with z:
+            if not {"genome", "meta"} <= set(z.files):
                 raise GenomeError(f"{where}: not a trex-gait genome file (an .npz with "
                                   f"'genome' and 'meta' arrays)")
             raw = z["genome"]
@@ -148,8 +158,8 @@ def load(
         raise
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError,
             RecursionError) as e:
-        why = "empty file" if os.path.getsize(path) == 0 else type(e).__name__
-        raise GenomeError(f"{where}: not a trex-gait genome file ({why})") from None
+        raise GenomeError(f"{where}: not a trex-gait genome file ({type(e).__name__})"
+                          ) from None
     if not np.issubdtype(raw.dtype, np.integer) and not np.issubdtype(raw.dtype, np.floating):
         raise GenomeError(f"{where}: genes must be real numbers, got dtype {raw.dtype}")
     vec = np.asarray(raw, dtype=float)

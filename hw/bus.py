@@ -140,6 +140,14 @@ class DynamixelBus:
                 self.port.closePort()
             self.port = None
 
+    def recover(self) -> None:
+        """Make the port usable after a transaction was cut short (an exception or a
+        signal inside the SDK leaves its busy flag set, and every later packet fails)."""
+        if self.port is not None:
+            self.port.is_using = False
+        with contextlib.suppress(BusError):
+            self.reset_input()
+
     @_guarded
     def reset_input(self) -> None:
         """Drop stale bytes (a late reply) so the next read parses only fresh replies."""

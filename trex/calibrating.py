@@ -23,6 +23,7 @@ from trex.genomes import read_genome
 DEFAULT_JOINTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee",
                   "right_ankle")
 MIN_RIG_SCALE, MAX_RIG_SCALE = 0.001, 10.0
+MAX_RECORDED_STEPS = 216_000  # an hour of ticks: a recording holds every tick's state
 
 
 def check_rig_scale(scale: float | None) -> float:
@@ -97,13 +98,17 @@ def torque_report(genome: str | os.PathLike[str], rig_scale: float | None = None
 
     s = check_rig_scale(rig_scale)
     g = read_genome(genome)
-    built = build_variant(g.model)
+    if g.steps > MAX_RECORDED_STEPS:
+        raise ConfigError(f"{genome}: {g.steps} steps are more than the torque report "
+                          f"records ({MAX_RECORDED_STEPS}, one hour)")
+    built = build_variant(g.model, scale=g.scale)
     read_genome(genome, joint_names=built.joint_names)
     _result, rec = replay(built, g.vector, g.brain, g.steps, record=True)
     assert rec is not None
     layout = SensorLayout.of(built.model, built.joint_names, built.destination)
     forces = np.abs(rec.sensordata[:, 0, layout.slices["force"]])
-    peak = np.nanmax(forces, axis=0)
+    # Torques scale as s⁴: a genome evolved at scale g.scale, to the rig at s.
+    peak = np.nanmax(forces, axis=0) / g.scale**4
     rows = [{"joint": n, "full_size_peak_nm": float(f), "rig_peak_nm": scale_torque(f, s),
              "stall_nm": XL430_W250.stall_torque_nm,
              "fraction_of_stall": scale_torque(f, s) / XL430_W250.stall_torque_nm}

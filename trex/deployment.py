@@ -41,7 +41,8 @@ OUTCOME_COMPLETED, OUTCOME_INTERRUPTED = "completed", "interrupted"
 EXIT_SAFE_STOP = 3
 MAX_DURATION_S = 86_400.0
 MAX_SPEED_RAD_S = 20.0  # goal slew limit; an XL430 turns at most ≈ 6 rad/s
-STOP_SIGNALS = ("SIGTERM", "SIGHUP")  # handled like Ctrl-C
+# Each ends the loop at its next deadline (never mid-transaction): Ctrl-C too.
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
 
 class BodySource(Protocol):
@@ -159,6 +160,7 @@ class DeploySession:
         """Torque off (or hold) on every servo and read back; health last."""
         if self.joints is None:
             return
+        self.bus.recover()
         try:
             self.joints.close()
         except SafeStop as e:
@@ -204,8 +206,9 @@ def open_body(spec: str, start: BodyState) -> tuple[BodySource, Callable[[], Non
 
 @contextlib.contextmanager
 def signals_as_stop(stop: threading.Event, caught: list[str]) -> Iterator[None]:
-    """SIGTERM and SIGHUP set `stop` (the loop ends at its next deadline, torque goes
-    off); the previous handlers come back afterwards. Only the main thread can do this."""
+    """SIGINT, SIGTERM and SIGHUP set `stop`: the loop ends at its next deadline, never in
+    the middle of a bus transaction, and torque goes off; the previous handlers come back
+    afterwards. Only the main thread can do this."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -43,6 +43,11 @@ def read_genome(path: str | os.PathLike[str], model: str | None = None,
     """Read a genome file; refuse one that is malformed or meant for another body."""
     where = str(path)
     vec, meta = genome_io.load(path, model=model, joint_names=joint_names)
+    from sim.variants import VARIANTS
+
+    if meta.model not in VARIANTS:
+        raise GenomeError(f"{where}: metadata model {meta.model!r} is not one of "
+                          f"{', '.join(sorted(VARIANTS))}")
     extra = meta.extra
     scale = extra.get("scale", 1.0)
     if isinstance(scale, bool) or not isinstance(scale, int | float) or \

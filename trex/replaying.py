@@ -11,6 +11,7 @@ from controller.errors import ConfigError
 from trex.genomes import MAX_STEPS, read_genome
 
 MAX_VIDEO_SIZE = (1920, 1080)
+MAX_VIDEO_STEPS = 216_000
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,7 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
     from sim.variants import build_variant
 
     g = read_genome(genome)
-    name = model or g.model
+    name = g.model if model is None else model
     if name != g.model:
         raise ConfigError(f"{genome}: genome was evolved for model {g.model!r}, not {name!r}; "
                           f"omit model or pass model={g.model!r}")
@@ -74,6 +75,9 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
     width, height = parse_size(size) if isinstance(size, str) else size
     if video is not None:
         check_writable(video, "video", (".mp4", ".gif"))
+        if n > MAX_VIDEO_STEPS:
+            raise ConfigError(f"steps {n}: a video records every tick; at most "
+                              f"{MAX_VIDEO_STEPS} (one hour)")
     result, rec = sim_replay.replay(built, g.vector, g.brain, n, record=video is not None)
     values = sim_replay.report(result, n)
     frames = None

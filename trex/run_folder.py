@@ -27,6 +27,7 @@ import json
 import math
 import os
 import socket
+import tempfile
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from controller import genome as genome_io
-from controller.atomic import atomic_path, write_text_atomic
+from controller.atomic import write_text_atomic
 from controller.errors import ConfigError, FileFormatError
 
 CONFIG, CHECKPOINT, HISTORY, BEST, PLOT, LOCK = (
@@ -188,23 +189,49 @@ class RunFolder:
                           np.asarray(best, dtype=float), state)
 
     def commit(self, cp: Checkpoint, best_meta: genome_io.GenomeMeta) -> None:
-        """Write one generation: all three files prepared, checkpoint renamed first."""
+        """Write one generation: all three files prepared, then renamed checkpoint first."""
         meta = {"history": cp.history, "evaluations": cp.evaluations,
                 "physics_steps": cp.physics_steps, "wall_s": cp.wall_s,
                 "best_fitness": cp.best_fitness, "generation": cp.generation}
-        with contextlib.ExitStack() as stack:
-            # Each atomic_path renames on leaving; ExitStack leaves them last-in first-out,
-            # so entering best, history, checkpoint renames checkpoint → history → best.
-            best = stack.enter_context(atomic_path(self.file(BEST), suffix=".npz"))
-            hist = stack.enter_context(atomic_path(self.file(HISTORY)))
-            check = stack.enter_context(atomic_path(self.file(CHECKPOINT), suffix=".npz"))
-            arrays: dict[str, Any] = {"meta": np.array(json.dumps(meta)),
-                                      "best_genome": cp.best_genome,
-                                      **{f"opt_{k}": v for k, v in cp.optimizer.items()}}
+        arrays: dict[str, Any] = {"meta": np.array(json.dumps(meta)),
+                                  "best_genome": cp.best_genome,
+                                  **{f"opt_{k}": v for k, v in cp.optimizer.items()}}
+        prepared: list[tuple[str, Path]] = []
+        try:
+            check = self._temp(CHECKPOINT)
+            prepared.append((CHECKPOINT, check))
             with open(check, "wb") as f:
                 np.savez(f, **arrays)
+            hist = self._temp(HISTORY)
+            prepared.append((HISTORY, hist))
             hist.write_text(history_csv(cp.history))
+            best = self._temp(BEST)
+            prepared.append((BEST, best))
             genome_io.save(best, cp.best_genome, best_meta)
+            for name, tmp in list(prepared):
+                os.replace(tmp, self.file(name))
+                prepared.remove((name, tmp))
+                self._renamed(name)
+        except OSError as e:
+            raise FileFormatError(f"{self.path}: cannot write the run's files "
+                                  f"({e.strerror})") from None
+        finally:
+            for _, tmp in prepared:
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+
+    def _temp(self, name: str) -> Path:
+        # The name pattern of controller.atomic's temporaries, so `clean()` finds both.
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=Path(name).suffix,
+                                   dir=self.path)
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a result file is not secret
+        return Path(tmp)
+
+    def _renamed(self, name: str) -> None:
+        """Called after each of commit()'s renames (a seam for kill-at-any-instant tests)."""
 
     def derive(self, cp: Checkpoint, best_meta: genome_io.GenomeMeta) -> None:
         """Rewrite history.csv and best.npz from the checkpoint (after a kill)."""
@@ -235,7 +262,10 @@ def _check_optimizer_state(state: dict[str, np.ndarray], optimizer: str, populat
         for key in ("generation", "rng", "config"):
             if key not in state:
                 raise bad(f"the optimiser's {key} is missing")
-        bred = int(state["generation"])  # breedings: one fewer than evaluated generations
+        try:
+            bred = int(state["generation"])  # breedings: one fewer than evaluated generations
+        except (TypeError, ValueError, OverflowError):
+            raise bad("the optimiser's generation is not a whole number") from None
         if bred != max(generations - 1, 0):
             raise bad(f"the optimiser has bred {bred} generations, the history holds "
                       f"{generations}")

@@ -33,9 +33,18 @@ def run(args: argparse.Namespace, prompts=None) -> int:
     import sys
 
     from controller.errors import ConfigError
+    from hw.control_table import BAUD_RATES
     from trex.calibrating import calibrate, check_calibration, torque_report
 
-    if args.torque_report:
+    given = [f for f, v in (("--check", args.check), ("--torque-report", args.torque_report),
+                            ("--out", args.out)) if v is not None]
+    if len(given) > 1:
+        raise ConfigError(f"give one of --check, --torque-report and --out, not "
+                          f"{' and '.join(given)}")
+    if args.baud not in BAUD_RATES.values():
+        raise ConfigError(f"--baud {args.baud} is not an X-series rate; choose from "
+                          f"{', '.join(str(b) for b in BAUD_RATES.values())}")
+    if args.torque_report is not None:
         report = torque_report(args.torque_report, args.rig_scale)
         for r in report["joints"]:
             print(f"{r['joint']:<12} full size {r['full_size_peak_nm'] / 1e3:8.1f} kN·m → rig "
@@ -43,7 +52,7 @@ def run(args: argparse.Namespace, prompts=None) -> int:
                   f"XL430 stall ({r['stall_nm']} N·m)")
         print(json.dumps(report))
         return 0
-    if args.check:
+    if args.check is not None:
         checked = check_calibration(args.check, args.port, args.baud)
         if checked.problems:
             p = checked.problems
@@ -55,7 +64,7 @@ def run(args: argparse.Namespace, prompts=None) -> int:
               f"({', '.join(calib.joint_names)}), rig scale {calib.rig_scale:g}"
               + (f"; matches the servos on {args.port}" if args.port else ""))
         return 0
-    if not (args.port and args.out):
+    if not (args.port and args.out is not None):
         raise ConfigError("say what to do: --check FILE, or --port PORT --out FILE for the "
                           "guided procedure")
     calibrate(args.port, args.out, tuple(args.joints.split(",")), args.ids, args.write_eeprom,

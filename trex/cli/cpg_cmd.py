@@ -18,7 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--a", type=float, default=2.0, help="mutual inhibition weight")
     p.add_argument("--b", type=float, default=2.5, help="fatigue gain")
     p.add_argument("--u", type=float, default=1.0, help="tonic input")
-    p.add_argument("--seconds", type=float, default=20.0, help="simulated time")
+    p.add_argument("--seconds", type=float, default=20.0, help="simulated time, [1, 3600] s")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="draw the trace y1 − y2")
     p.set_defaults(run=run)
@@ -28,10 +28,13 @@ def _check(args: argparse.Namespace) -> None:
     from controller.errors import ConfigError
 
     for name, lo, hi in (("tr", 0.0, 1e4), ("ta", 0.0, 1e4), ("a", 0.0, 1e3), ("b", 0.0, 1e3),
-                         ("u", -1e3, 1e3), ("seconds", 0.0, 3600.0)):
+                         ("u", -1e3, 1e3)):
         v = getattr(args, name)
         if not (math.isfinite(v) and lo < v <= hi):
             raise ConfigError(f"--{name} must be in ({lo:g}, {hi:g}], got {v}")
+    if not (math.isfinite(args.seconds) and 1.0 <= args.seconds <= 3600.0):
+        raise ConfigError(f"--seconds must be in [1, 3600] (a rhythm needs a few cycles), "
+                          f"got {args.seconds}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from controller.oscillation import pair_trace, rhythm
 
     _check(args)
-    if args.plot:
+    if args.plot is not None:
         from controller.atomic import check_writable
 
         check_writable(args.plot, "--plot", (".png",))

@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seconds is not None and not (math.isfinite(args.seconds)
                                          and 0 < args.seconds <= MAX_SECONDS):
         raise ConfigError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
-    if args.write_calibration:
+    if args.write_calibration is not None:
         if not args.model:
             raise ConfigError("--write-calibration needs --model (the joints to calibrate)")
         check_writable(args.write_calibration, "--write-calibration", (".json",))
@@ -64,20 +64,25 @@ def run(args: argparse.Namespace) -> int:
                          wire_accurate=args.wire_accurate)
     emulation = Emulation(spec, args.write_calibration)
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
     # The servos answer within microseconds; a full garbage collection would stall a
     # reply past the host's timeout. Replies free themselves by reference counting.
     gc.collect()
     gc.disable()
-    with emulation:
-        print(emulation.port, flush=True)
-        if emulation.body_path is not None:
-            print(f"body: {emulation.body_path}", flush=True)  # for deploy --body twin:PATH
-        chain = emulation.chain
-        listed = ", ".join(str(s.dxl_id) for s in chain.servos)
-        print(f"trex emulate: {len(chain.servos)} virtual {chain.servos[0].model.name} servos "
-              f"(IDs {listed}) on {emulation.port}; Ctrl-C stops", file=sys.stderr, flush=True)
-        with contextlib.suppress(KeyboardInterrupt):
-            stop.wait(args.seconds)
+    try:
+        with emulation:
+            print(emulation.port, flush=True)
+            if emulation.body_path is not None:
+                print(f"body: {emulation.body_path}", flush=True)  # deploy --body twin:PATH
+            chain = emulation.chain
+            listed = ", ".join(str(s.dxl_id) for s in chain.servos)
+            print(f"trex emulate: {len(chain.servos)} virtual {chain.servos[0].model.name} "
+                  f"servos (IDs {listed}) on {emulation.port}; Ctrl-C stops", file=sys.stderr,
+                  flush=True)
+            with contextlib.suppress(KeyboardInterrupt):
+                stop.wait(args.seconds)
+    finally:
+        gc.enable()
+        signal.signal(signal.SIGTERM, previous)
     print(f"trex emulate: served {emulation.bus.packets} packets", file=sys.stderr)
     return 0

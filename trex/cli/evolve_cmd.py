@@ -90,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
 
     quick, raw = settings(args)
     cfg = config_from_dict(raw, args.config)
+    if args.address is not None and cfg.backend != "ray":
+        raise ConfigError("--address is the Ray cluster's; it needs --backend ray")
     if args.resume and not args.out:
         raise ConfigError("--resume needs --out DIR, the folder of the run to continue")
     out = Path(args.out) if args.out else default_out(cfg.model)

@@ -1,0 +1,283 @@
+"""Nothing lost, nothing left energised: deploy under a lost port and signals, and runs
+that resume to the same result after a kill at any instant. Virtual chain only."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import trex
+from controller import genome as genome_io
+from controller.errors import TrexError
+from hw import protocol as p
+from hw.control_table import MODELS
+from hw.virtual.bus import VirtualBus
+from hw.virtual.chain import VirtualChain
+from hw.virtual.faults import FaultInjector, parse_faults
+from tests.conftest import wait_until
+from trex.models import calibration_for_model
+from trex.run_folder import RunFolder
+
+TAIL = "results/tail/best.npz"
+TORQUE_ENABLE, BUS_WATCHDOG = 64, 98
+
+
+class RecordingChain(VirtualChain):
+    """A virtual chain that remembers every write it was sent: (id, address, first byte)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.writes: list[tuple[int, int, int]] = []
+
+    def handle(self, packet):
+        if packet.instruction == p.WRITE and len(packet.params) >= 3:
+            self.writes.append((packet.dxl_id, p.u16(packet.params), packet.params[2]))
+        return super().handle(packet)
+
+
+def rig_chain(tmp_path: Path, faults: str = "", chain_type=VirtualChain):
+    calib = calibration_for_model("tail")
+    cal = tmp_path / "rig.json"
+    calib.save(cal)
+    chain = chain_type({j.servo_id: MODELS[j.servo_model] for j in calib.joints},
+                       faults=FaultInjector(parse_faults(faults), 0))
+    return chain, cal
+
+
+def deploy_process(port: str, cal: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "trex.cli", "deploy", "--port", port,
+                             "--genome", TAIL, "--calibration", str(cal), "--json", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def running(proc: subprocess.Popen, chain: VirtualChain) -> bool:
+    """Torque on everywhere and the legs on their way: the deploy is in its loop."""
+    return proc.poll() is None and all(s.torque_on for s in chain.servos) and \
+        abs(chain.servos[1].get("present_position") - 2048) > 30
+
+
+def test_the_watchdog_is_armed_before_torque_on_every_servo(tmp_path):
+    chain, cal = rig_chain(tmp_path, chain_type=RecordingChain)
+    with VirtualBus(chain) as vbus:
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=0.3)
+    assert report.final_torque == "off"
+    for s in chain.servos:
+        mine = [(a, v) for i, a, v in chain.writes if i == s.dxl_id]
+        on = mine.index((TORQUE_ENABLE, 1))
+        armed = [k for k, (a, v) in enumerate(mine) if a == BUS_WATCHDOG and v > 0]
+        assert armed and armed[-1] < on, (s.dxl_id, mine)
+
+
+@pytest.mark.parametrize("sig, name", [(signal.SIGTERM, "SIGTERM"), (signal.SIGHUP, "SIGHUP"),
+                                       (signal.SIGINT, "SIGINT")])
+def test_a_signal_ends_deploy_with_torque_off_and_a_report(tmp_path, sig, name):
+    chain, cal = rig_chain(tmp_path)
+    with VirtualBus(chain) as vbus:
+        proc = deploy_process(vbus.path, cal, "--duration", "60")
+        try:
+            assert wait_until(lambda: running(proc, chain), 60), proc.stderr.read() \
+                if proc.poll() is not None else "not running"
+            proc.send_signal(sig)
+            out, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 0, err
+    rep = json.loads(out.strip().splitlines()[-1])
+    assert rep["outcome"] == "interrupted" and rep.get("signal") == name
+    assert rep["final_torque"] == "off" and 0 < rep["ticks"] < 60 * 60
+    assert all(s.get("torque_enable") == 0 for s in chain.servos)
+    assert "Traceback" not in err
+
+
+def test_losing_the_port_mid_deploy_is_a_safe_stop_with_a_report(tmp_path):
+    chain, cal = rig_chain(tmp_path)
+    vbus = VirtualBus(chain)
+    vbus.start()
+    proc = deploy_process(vbus.path, cal, "--duration", "60")
+    try:
+        assert wait_until(lambda: running(proc, chain), 60)
+        vbus.stop()  # the emulator is gone: its pty closes under the deploy
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 3, err
+    assert "Traceback" not in err
+    rep = json.loads(out.strip().splitlines()[-1])
+    assert "lost the port" in rep["outcome"] or "failed bus cycles" in rep["outcome"], rep
+    assert rep["final_torque"] != "off" and "unknown" in rep["final_torque"]
+    assert rep["unreachable_servos"] == [1, 2, 3, 4, 5, 6]
+    # Unreachable, the servos stop by themselves: every Bus Watchdog trips within 200 ms.
+    assert wait_until(lambda: (chain.tick(), all(s.get("bus_watchdog") == 0xFF
+                                                 for s in chain.servos))[1], 5)
+
+
+def test_a_servo_that_stops_answering_is_named_in_final_torque(tmp_path):
+    chain, cal = rig_chain(tmp_path, "silent=200@5")
+    with VirtualBus(chain) as vbus:
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=5)
+    assert report.exit_code == 3 and report.final_torque == "unknown at servo 5"
+    assert report.unreachable_servos == [5]
+    assert all(s.get("torque_enable") == 0 for s in chain.servos if s.dxl_id != 5)
+
+
+def test_ctrl_c_in_the_library_is_interrupted_not_completed(tmp_path):
+    from controller.realtime import RealtimeLoop
+
+    chain, cal = rig_chain(tmp_path)
+
+    class CtrlCAt30(RealtimeLoop):
+        def run(self, step, duration_s=None, stop=None, stats=None):
+            def pressing(k, now):
+                if k == 30:
+                    raise KeyboardInterrupt
+                step(k, now)
+            return super().run(pressing, duration_s, stop, stats)
+
+    with VirtualBus(chain) as vbus:
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=10, loop=CtrlCAt30())
+    assert report.outcome == "interrupted" and report.ticks == 30
+    assert report.final_torque == "off"
+
+
+# -- runs ------------------------------------------------------------------------------
+SMALL = {"population": 8, "steps": 40, "seed": 4, "workers": 1}
+
+
+class Killed(BaseException):
+    """A kill: nothing after it runs (not an Exception, so no handler catches it)."""
+
+
+class KillingFolder(RunFolder):
+    """Dies in generation `at`'s commit after `renames` of its three renames."""
+
+    def __init__(self, path, at: int, renames: int):
+        super().__init__(path)
+        self.at, self.renames, self.done = at, renames, 0
+        self.generation = 0
+
+    def commit(self, cp, best_meta):
+        self.generation = cp.generation
+        self.done = 0
+        if cp.generation == self.at and self.renames == 0:
+            for name in ("checkpoint.npz", "best.npz"):  # what a kill mid-write leaves
+                (self.path / f".{name}.k1ll3d.npz").write_bytes(b"half a file")
+            raise Killed
+        super().commit(cp, best_meta)
+
+    def _renamed(self, name):
+        self.done += 1
+        if self.generation == self.at and self.done == self.renames:
+            raise Killed
+
+
+def rows(folder: Path) -> list[dict]:
+    with open(folder / "history.csv") as f:
+        return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
+
+
+def evolve_in(folder, generations: int, resume: bool = False):
+    from trex.evolution import EvolutionRun, make_evaluation
+    from trex.run_config import config_from_dict
+
+    cfg = config_from_dict({**SMALL, "generations": generations})
+    evaluate, close = make_evaluation(cfg)
+    try:
+        run = EvolutionRun(folder, cfg, calibration_for_model("tail").joint_names, evaluate,
+                           resume)
+        return run.run()
+    finally:
+        close()
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "run"
+    trex.evolve({**SMALL, "generations": 4}, out=out)
+    return out
+
+
+@pytest.mark.parametrize("at, renames", [(1, 0), (2, 0), (2, 1), (2, 2), (4, 1), (4, 2)])
+def test_a_kill_at_any_instant_resumes_to_the_uninterrupted_result(tmp_path, whole, at,
+                                                                   renames):
+    out = tmp_path / "run"
+    folder = KillingFolder(out, at, renames)
+    folder.acquire()
+    with pytest.raises(Killed):
+        if at == 1 and renames == 0:
+            folder.mark_held()
+        evolve_in(folder, 4)
+    os.close(folder._lock_fd)  # the killed process's lock goes with it
+    summary = trex.evolve(None, out=out, resume=True)
+    assert rows(out) == rows(whole)
+    a, meta_a = genome_io.load(out / "best.npz")
+    b, meta_b = genome_io.load(whole / "best.npz")
+    np.testing.assert_array_equal(a, b)
+    assert meta_a.fitness == meta_b.fitness == summary.best_fitness
+    assert not RunFolder(out).leftovers() and not (out / ".lock").exists()
+
+
+def test_a_real_sigkill_then_resume_matches(tmp_path):
+    flags = ["--population", "8", "--steps", "600", "--seed", "4", "--workers", "1",
+             "--generations", "6"]
+    reference, out = tmp_path / "whole", tmp_path / "run"
+    trex_cli = [sys.executable, "-m", "trex.cli", "evolve", *flags]
+    subprocess.run([*trex_cli, "--out", str(reference)], check=True, capture_output=True,
+                   timeout=300)
+    proc = subprocess.Popen([*trex_cli, "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        assert wait_until(lambda: (out / "history.csv").exists() and len(rows(out)) >= 2, 120)
+    finally:
+        proc.kill()  # SIGKILL: no handler runs, whatever the run was writing
+        proc.wait(timeout=30)
+    r = subprocess.run([sys.executable, "-m", "trex.cli", "evolve", "--out", str(out),
+                        "--resume"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert rows(out) == rows(reference)
+    a, meta_a = genome_io.load(out / "best.npz")
+    b, meta_b = genome_io.load(reference / "best.npz")
+    np.testing.assert_array_equal(a, b)
+    assert meta_a == meta_b
+
+
+def test_a_held_folder_is_refused_naming_its_holder(tmp_path):
+    out = tmp_path / "run"
+    trex.evolve({**SMALL, "generations": 1}, out=out)
+    holder = RunFolder(out)
+    with holder.held():
+        holder.mark_held()
+        before = {f.name: f.read_bytes() for f in out.iterdir()}
+        r = subprocess.run([sys.executable, "-m", "trex.cli", "evolve", "--out", str(out),
+                            "--resume", "--generations", "2"], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 2 and f"held by pid {os.getpid()}" in r.stderr, r.stderr
+        assert r.stderr.count("\n") == 1
+        assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+
+
+def test_a_foreign_checkpoint_is_refused_before_anything_is_written(tmp_path):
+    out = tmp_path / "run"
+    trex.evolve({**SMALL, "population": 12, "generations": 2}, out=out)
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    with pytest.raises(TrexError, match="different run"):
+        trex.evolve({**SMALL, "population": 8, "generations": 3}, out=out, resume=True)
+    # A checkpoint whose best genome has 3 genes, under a config that matches.
+    with np.load(out / "checkpoint.npz", allow_pickle=False) as z:
+        data = {k: z[k] for k in z.files}
+    data["best_genome"] = np.zeros(3)
+    with open(out / "checkpoint.npz", "wb") as f:
+        np.savez(f, **data)
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    with pytest.raises(TrexError, match="best_genome must be 81"):
+        trex.evolve(None, out=out, resume=True)
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
