@@ -19,6 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from controller.brain import CONTROL_DT
+
 log = logging.getLogger(__name__)
 
 OVERRUN_LOG_LIMIT = 1000  # keep the first ones: a run that overruns all the time is broken
@@ -66,7 +68,7 @@ class RealtimeLoop:
     logged and skipped over (never a burst of catch-up ticks).
     """
 
-    def __init__(self, period_s: float = 1 / 60, spin_s: float = 0.001,
+    def __init__(self, period_s: float = CONTROL_DT, spin_s: float = 0.001,
                  clock: Callable[[], float] = time.perf_counter,
                  sleep: Callable[[float], None] = time.sleep):
         if not period_s > 0:

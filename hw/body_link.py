@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from controller.brain import CONTROL_DT
 from controller.errors import TrexError
 from controller.interfaces import BodyState
 from hw.serial_lines import LineReader
@@ -73,7 +74,7 @@ class BodyStream:
     deploy side reads it. A reader that falls behind loses lines, never stalls the writer.
     """
 
-    def __init__(self, sample: Callable[[], BodyState], period_s: float = 1 / 60):
+    def __init__(self, sample: Callable[[], BodyState], period_s: float = CONTROL_DT):
         self._sample, self._period = sample, period_s
         self.master, self._slave = os.openpty()
         tty.setraw(self._slave)

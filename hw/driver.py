@@ -20,6 +20,7 @@ from typing import Protocol
 import dynamixel_sdk as sdk
 import numpy as np
 
+from controller.brain import CONTROL_DT
 from controller.errors import TrexError
 from controller.interfaces import JointLimits, JointState
 from hw.bus import (
@@ -177,7 +178,7 @@ class DynamixelJoints:
         if not np.all(np.isfinite(target)):
             raise SafeStop("safe stop: the controller produced a non-finite joint target")
         last = self._last_goal if self._last_goal is not None else self._last_state.positions
-        dt = 1 / 60 if self._last_time is None else min(max(now - self._last_time, 1e-3), 0.1)
+        dt = CONTROL_DT if self._last_time is None else min(max(now - self._last_time, 1e-3), 0.1)
         step = self.options.max_speed_rad_s * dt
         goal = last + np.clip(target - last, -step, step)  # slew limit
         ticks = self.cal.rad_to_ticks(goal)

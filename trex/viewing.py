@@ -43,7 +43,7 @@ def frame_scene(built: BuiltModel, cam: Any) -> None:
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = 0.5 * (start + built.destination)
     cam.lookat[2] = 0.5 * start[2]
-    cam.distance = 1.1 * span
+    cam.distance = 1.6 * span  # with margin: the window may be narrow beside its panels
     cam.azimuth, cam.elevation = 90.0, -25.0  # from the side, slightly above
 
 
@@ -102,10 +102,16 @@ def _run_live(body: Any, viewer: Any, seconds: float | None) -> int:
     with viewer.lock():
         viewer.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         viewer.cam.trackbodyid = body.world.model.body("torso").id
+    last = None if seconds is None else round(seconds / CONTROL_DT)
     start = time.perf_counter()
-    while viewer.is_running() and (seconds is None or body.ticks * CONTROL_DT < seconds):
+    while viewer.is_running() and (last is None or body.ticks < last):
+        # Every tick that is due by now, then one frame: a slow renderer (software GL)
+        # costs frames, never the gait's real-time pace.
+        due = int((time.perf_counter() - start) / CONTROL_DT) + 1
+        due = due if last is None else min(due, last)
         with viewer.lock():
-            body.step()
+            while body.ticks < due:
+                body.step()
         viewer.set_texts(overlay(body.fitness, body.controller, body.ticks))
         viewer.sync()
         delay = start + body.ticks * CONTROL_DT - time.perf_counter()
