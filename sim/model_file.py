@@ -60,11 +60,15 @@ def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale:
         raise ConfigError(f"{where}: lacks what the controller needs: {', '.join(missing)} "
                           f"(start from 'trex model --model {morphology.name} --export "
                           f"FILE.xml')")
-    substeps = CONTROL_DT / model.opt.timestep
-    if not (model.opt.timestep > 0 and abs(substeps - round(substeps)) < 1e-6 and
-            round(substeps) >= 1):
+    # MJCF files hold 6 significant digits (MuJoCo's writer): 1/240 s reads 0.00416667.
+    # The physics substeps per tick are the nearest whole number, and the timestep is set
+    # to divide the tick exactly.
+    substeps = CONTROL_DT / model.opt.timestep if model.opt.timestep > 0 else 0.0
+    n = round(substeps)
+    if n < 1 or abs(substeps - n) > 1e-4 * n:
         raise ConfigError(f"{where}: timestep {model.opt.timestep:g} s does not divide the "
                           f"1/60 s control tick; use 1/(60·n) s")
+    model.opt.timestep = CONTROL_DT / n
     destination = np.array(model.site(DESTINATION_SITE).pos, dtype=float)
     lo, hi = morphology.height_band_m
     return BuiltModel(spec, model, morphology, scale, names, destination,

@@ -34,7 +34,7 @@ class RayEvaluation:
         try:
             import ray
         except ImportError:
-            raise ConfigError("--backend ray needs Ray: pip install 'trex-gait[cluster]'") from None
+            raise ConfigError("backend ray needs Ray: pip install 'trex-gait[cluster]'") from None
         self.ray = ray
         if not ray.is_initialized():
             try:

@@ -56,7 +56,7 @@ def render_video(built: BuiltModel, recording: Recording, path: str | os.PathLik
 
     suffix = os.path.splitext(str(path))[1].lower()
     if suffix not in (".mp4", ".gif"):
-        raise ConfigError(f"--video {path}: use a .mp4 or .gif file name")
+        raise ConfigError(f"video {path}: use a .mp4 or .gif file name")
     model = built.model
     data = mujoco.MjData(model)
     try:

@@ -245,3 +245,12 @@ def test_calibration_constants_match_the_servo_tables():
     assert convert.TICKS_PER_TURN == control_table.TICKS_PER_TURN
     assert convert.VELOCITY_UNIT_RPM == control_table.VELOCITY_UNIT_RPM
     assert set(record.SERVO_MODELS) == set(control_table.MODELS)
+
+
+def test_check_refuses_a_zero_outside_its_own_limits(tmp_path):
+    d = json.loads(calibration_for_model("tail").to_json())
+    d["joints"][0]["zero_ticks"] = 100  # limits 1265–2700
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(FileFormatError, match=r"joints\[0\].zero_ticks: 100 lies outside"):
+        Calibration.load(path)

@@ -52,36 +52,87 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int | None = None,
            video: str | os.PathLike[str] | None = None,
-           size: tuple[int, int] | str = (640, 360)) -> ReplayReport:
+           size: tuple[int, int] | str = (640, 360),
+           trajectory: str | os.PathLike[str] | None = None,
+           model_file: str | os.PathLike[str] | None = None) -> ReplayReport:
     """Re-simulate `genome` through the evaluator evolution used (E matches bit for bit).
 
-    `model` defaults to (and must equal) the genome's own; `steps` to its evolution's
-    episode; `video` (.mp4 or .gif) renders the episode offscreen at `size`.
+    `model` defaults to (and must equal) the genome's own; `model_file` replays on a
+    user's MJCF instead (as `trex model --export` writes it: destination, timestep and all
+    from the file, the band and weights from the genome's model); `steps` defaults to its
+    evolution's episode; `video` (.mp4 or .gif) renders the episode offscreen at `size`;
+    `trajectory` (.npz) writes every tick's state (`write_trajectory`).
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
     from sim import replay as sim_replay
-    from sim.variants import build_variant
+    from sim.model_file import load_model_file
+    from sim.variants import build_variant, morphology
 
     g = read_genome(genome)
     name = g.model if model is None else model
     if name != g.model:
         raise ConfigError(f"{genome}: genome was evolved for model {g.model!r}, not {name!r}; "
                           f"omit model or pass model={g.model!r}")
-    built = build_variant(name, scale=g.scale)
+    if model_file is not None:
+        built = load_model_file(model_file, morphology(name), g.scale)
+    else:
+        built = build_variant(name, scale=g.scale)
     read_genome(genome, model=name, joint_names=built.joint_names)
     n = g.steps if steps is None else steps
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_STEPS:
         raise ConfigError(f"steps must be between 1 and {MAX_STEPS}, got {n}")
     width, height = parse_size(size) if isinstance(size, str) else size
-    if video is not None:
-        check_writable(video, "video", (".mp4", ".gif"))
-        if n > MAX_VIDEO_STEPS:
-            raise ConfigError(f"steps {n}: a video records every tick; at most "
-                              f"{MAX_VIDEO_STEPS} (one hour)")
-    result, rec = sim_replay.replay(built, g.vector, g.brain, n, record=video is not None)
+    for path, parameter, suffixes in ((video, "video", (".mp4", ".gif")),
+                                      (trajectory, "trajectory", (".npz",))):
+        if path is not None:
+            check_writable(path, parameter, suffixes)
+            if n > MAX_VIDEO_STEPS:
+                raise ConfigError(f"steps {n}: a {parameter} records every tick; at most "
+                                  f"{MAX_VIDEO_STEPS} (one hour)")
+    record = video is not None or trajectory is not None
+    result, rec = sim_replay.replay(built, g.vector, g.brain, n, record=record)
     values = sim_replay.report(result, n)
     frames = None
+    extra: dict[str, Any] = {}
     if video is not None and rec is not None:
         frames = sim_replay.render_video(built, rec, video, width, height)
+    if trajectory is not None and rec is not None:
+        from pathlib import Path
+
+        xml = (Path(model_file).read_text() if model_file is not None  # verbatim: what ran
+               else built.spec.to_xml())
+        write_trajectory(trajectory, built, rec, xml)
+        extra["trajectory"] = str(trajectory)
+    if model_file is not None:
+        extra["model_file"] = str(model_file)
     return ReplayReport(values, str(genome), name, None if video is None else str(video),
-                        frames)
+                        frames, extra)
+
+
+def write_trajectory(path: str | os.PathLike[str], built: Any, rec: Any, xml: str) -> None:
+    """Every tick's state as plain arrays (loadable with allow_pickle=False):
+
+    time (T,), qpos (T, nq), qvel (T, nv), ctrl (T, nu) — the actuator inputs in force
+    during the tick that starts at that row (the last row starts no tick: NaN) — with
+    joint_names (the actuated joints), body_names and model_xml, the MJCF the replay ran:
+    a --model-file verbatim, a built-in model as MuJoCo writes it (its writer rounds numbers
+    to 6 significant digits, so a re-simulation from it agrees to about 1e-6, not bit for
+    bit). T = ticks + 1: row 0 is the start, row k the state after k ticks.
+    """
+    import mujoco
+    import numpy as np
+
+    from controller.atomic import atomic_path
+
+    m = built.model
+    states = rec.states[:, 0, :]
+    nq, nv = m.nq, m.nv
+    ctrl = np.full((states.shape[0], m.nu), np.nan)
+    ctrl[:-1] = rec.targets[:, 0, :]
+    bodies = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) or f"body{i}"
+              for i in range(m.nbody)]
+    with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
+        np.savez(f, time=states[:, 0].copy(), qpos=states[:, 1:1 + nq].copy(),
+                 qvel=states[:, 1 + nq:1 + nq + nv].copy(), ctrl=ctrl,
+                 joint_names=np.array(built.joint_names), body_names=np.array(bodies),
+                 model_xml=np.array(xml))

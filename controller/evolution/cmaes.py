@@ -23,7 +23,7 @@ class CmaEs:
         try:
             import cma
         except ImportError:  # pragma: no cover - cma is a runtime dependency
-            raise ConfigError("--optimizer cmaes needs the cma package: pip install cma") from None
+            raise ConfigError("optimizer cmaes needs the cma package: pip install cma") from None
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         self.popsize, self.seed = int(population), int(seed)
         self.sigma0 = sigma0_fraction * float(np.max(self.upper - self.lower))

@@ -54,21 +54,21 @@ def parse_faults(spec: str) -> list[Fault]:
         kind = kind.strip().lower()
         if kind not in REPLY_FAULTS and kind not in EVENT_FAULTS:
             choices = ", ".join((*REPLY_FAULTS, *EVENT_FAULTS))
-            raise ConfigError(f"--faults: unknown fault {kind!r} in {part!r}; choose from "
+            raise ConfigError(f"faults: unknown fault {kind!r} in {part!r}; choose from "
                               f"{choices}")
         try:
             value = float(value_text) if value_text else DEFAULT_VALUE.get(kind, 0.0)
             rate = float(rate_text) if rate_text else 1.0
             ids = frozenset(int(i) for i in ids_text.split("+")) if ids_text else None
         except ValueError:
-            raise ConfigError(f"--faults: cannot read {part!r}; the form is "
+            raise ConfigError(f"faults: cannot read {part!r}; the form is "
                               f"KIND[=VALUE][:RATE][@ID+ID]") from None
         top = MAX_VALUE.get(kind, MAX_EVENT_AFTER)
         if not 0.0 <= rate <= 1.0 or not 0 <= value <= top:
-            raise ConfigError(f"--faults: {part!r}: rate must be in [0, 1] and value in "
+            raise ConfigError(f"faults: {part!r}: rate must be in [0, 1] and value in "
                               f"[0, {top:g}]")
         if ids is not None and any(not 0 <= i <= 252 for i in ids):
-            raise ConfigError(f"--faults: {part!r}: servo IDs must be 0–252")
+            raise ConfigError(f"faults: {part!r}: servo IDs must be 0–252")
         faults.append(Fault(kind, value, rate, ids))
     return faults
 

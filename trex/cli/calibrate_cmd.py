@@ -14,7 +14,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="check or make a servo calibration file")
     p.add_argument("--check", metavar="FILE", help="validate FILE (with --port: against servos)")
     p.add_argument("--port", help="serial port of the servo bus")
-    p.add_argument("--baud", type=int, default=1_000_000)
+    p.add_argument("--baud", type=int, default=1_000_000,
+                   help="bus speed, an X-series rate (default 1000000)")
     p.add_argument("--out", metavar="FILE", help="where the guided procedure writes (.json)")
     p.add_argument("--joints", default=",".join(DEFAULT_JOINTS),
                    help="joint names, in servo order")

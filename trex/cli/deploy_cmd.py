@@ -15,7 +15,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0 or a pty")
     p.add_argument("--genome", required=True, help="genome file (.npz)")
     p.add_argument("--calibration", required=True, help="calibration file (.json)")
-    p.add_argument("--baud", type=int, default=1_000_000, help="bus speed (an X-series rate)")
+    p.add_argument("--baud", type=int, default=1_000_000,
+                   help="bus speed, an X-series rate: 9600, 57600, 115200, 1000000 (default), "
+                        "2000000, 3000000, 4000000 or 4500000")
     p.add_argument("--duration", type=float, default=10.0, help="seconds to run, (0, 86400]")
     p.add_argument("--body", default="static",
                    help="static (default), imu:PORT, or twin:PATH (the body line of "

@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 
 FLAGS = {"population": "--population", "generations": "--generations", "steps": "--steps",
+         "optimizer": "--optimizer", "backend": "--backend", "selection_rate": "--selection-rate",
+         "mutation_rate": "--mutation-rate",
          "seed": "--seed", "workers": "--workers", "out": "--out", "resume": "--resume",
          "model": "--model"}
 OVERRIDES = ("model", "population", "generations", "steps", "seed", "workers", "optimizer",
@@ -27,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--population", type=int, help="individuals per generation, 4–100000")
     p.add_argument("--generations", type=int, help="generations in total, 1–1000000")
     p.add_argument("--steps", type=int, help="1/60 s steps per episode, 1–10000000")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--seed", type=int, help="random seed, 0 or more (default 0)")
     p.add_argument("--workers", type=int, help="threads stepping MuJoCo, 1–1024 (default: all "
                                                "cores)")
     p.add_argument("--out", help="run folder (default: a fresh folder under runs/)")

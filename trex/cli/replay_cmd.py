@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-FLAGS = {"steps": "--steps", "size": "--size", "video": "--video", "model": "--model"}
+FLAGS = {"steps": "--steps", "size": "--size", "video": "--video", "model": "--model",
+         "trajectory": "--trajectory", "model_file": "--model-file"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -16,6 +17,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="1/60 s steps, 1–10000000 (default: the evolution's episode)")
     p.add_argument("--video", metavar="FILE.mp4|.gif", help="render the episode offscreen")
     p.add_argument("--size", default="640x360", help="video frame size WxH")
+    p.add_argument("--trajectory", metavar="FILE.npz",
+                   help="write every tick's time, qpos, qvel, ctrl, names and the MJCF")
+    p.add_argument("--model-file", metavar="FILE.xml",
+                   help="replay on this MJCF (as 'trex model --export' writes it)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run)
 
@@ -24,7 +29,8 @@ def run(args: argparse.Namespace) -> int:
     from trex.replaying import parse_size, replay
 
     size = parse_size(args.size)
-    r = replay(args.genome, model=args.model, steps=args.steps, video=args.video, size=size)
+    r = replay(args.genome, model=args.model, steps=args.steps, video=args.video, size=size,
+               trajectory=args.trajectory, model_file=args.model_file)
     out = r.to_dict()
     if args.json:
         print(json.dumps(out))
