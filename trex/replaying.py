@@ -54,14 +54,15 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
            video: str | os.PathLike[str] | None = None,
            size: tuple[int, int] | str = (640, 360),
            trajectory: str | os.PathLike[str] | None = None,
-           model_file: str | os.PathLike[str] | None = None) -> ReplayReport:
+           model_file: str | os.PathLike[str] | None = None, gait: bool = True) -> ReplayReport:
     """Re-simulate `genome` through the evaluator evolution used (E matches bit for bit).
 
     `model` defaults to (and must equal) the genome's own; `model_file` replays on a
     user's MJCF instead (as `trex model --export` writes it: destination, timestep and all
     from the file, the band and weights from the genome's model); `steps` defaults to its
     evolution's episode; `video` (.mp4 or .gif) renders the episode offscreen at `size`;
-    `trajectory` (.npz) writes every tick's state (`write_trajectory`).
+    `trajectory` (.npz) writes every tick's state (`write_trajectory`); `gait` adds the
+    contact-based gait figures (sim/gait_metrics.py) under "gait".
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
     from sim import replay as sim_replay
@@ -89,7 +90,7 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
             if n > MAX_VIDEO_STEPS:
                 raise ConfigError(f"steps {n}: a {parameter} records every tick; at most "
                                   f"{MAX_VIDEO_STEPS} (one hour)")
-    record = video is not None or trajectory is not None
+    record = gait or video is not None or trajectory is not None
     result, rec = sim_replay.replay(built, g.vector, g.brain, n, record=record)
     values = sim_replay.report(result, n)
     frames = None
@@ -105,6 +106,12 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
         extra["trajectory"] = str(trajectory)
     if model_file is not None:
         extra["model_file"] = str(model_file)
+    if gait and rec is not None:
+        from sim.evaluator import STATE_SPEC
+        from sim.gait_metrics import gait_metrics
+
+        extra["gait"] = gait_metrics(built, rec.states[:, 0], rec.sensordata[:, 0],
+                                     rec.targets[:, 0], STATE_SPEC)
     return ReplayReport(values, str(genome), name, None if video is None else str(video),
                         frames, extra)
 

@@ -41,4 +41,13 @@ def run(args: argparse.Namespace) -> int:
               f"{out['final_eye_distance_m']:.2f} m; in band "
               f"{100 * out['in_band_fraction']:.1f} %; {fell}; torso pitch at the end "
               f"{out['final_pitch_deg']:.0f}° (max {out['max_abs_pitch_deg']:.0f}°)")
+        g = out.get("gait")
+        if g:
+            share = g["vertical_impulse_share"]
+            print(f"  gait: {g['mean_speed_m_s']:.2f} m/s, {g['cadence_steps_s']:.2f} steps/s; "
+                  f"weight on feet {100 * (share['feet'] or 0):.0f} %, tail "
+                  f"{100 * (share['tail'] or 0):.0f} %, head/neck/torso "
+                  f"{100 * (share['head_neck_torso'] or 0):.0f} %; foot slip "
+                  f"{g['foot_slip_per_distance'] or 0:.2f} × distance; peak ground force "
+                  f"{g['peak_ground_force_bw'] or 0:.1f} body weights")
     return 0

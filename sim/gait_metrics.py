@@ -1,0 +1,170 @@
+"""What a biomechanist asks of a gait, from the contacts of a recorded episode.
+
+Each recorded tick is re-simulated from its state with its actuator inputs, physics step
+by physics step, and every contact with the ground is read (`mj_contactForce`, rotated to
+the world frame): impulses are forces × timestep over every step, so they add up to the
+body's change of momentum. Body parts are named by their
+geoms: `foot`/`toe` → feet, `tail` → tail, `head`/`skull`/`neck`/`torso` → head, neck and
+torso, the rest (thighs, shins) → legs. This runs on a replay's recording, one episode at
+a time (not in the evaluator's hot path), and costs about 1 ms a tick.
+
+- a foot is *loaded* while its mean vertical ground force over a tick exceeds 5 % of
+  body weight; a touchdown is a loading after at least 0.1 s off the ground (shorter gaps
+  are bounces within a stance, counted apart); duty factor = loaded ticks ÷ all ticks;
+- slip = the horizontal speed of the foot's material point at each contact point,
+  integrated over the ticks it is loaded (rolling is not slip, sliding is);
+- arrival = the first tick an eye comes within 1.5 m of the destination (ground plane);
+- mechanical cost of transport = positive actuator work ÷ (weight × distance travelled).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from controller.brain import CONTROL_DT
+from sim.builder import BuiltModel
+from sim.readout import SensorLayout
+
+PARTS = ("feet", "tail", "head_neck_torso", "legs")
+LOADED_BW = 0.05  # a foot carries weight when its vertical force exceeds 5 % of body weight
+ARRIVAL_M = 1.5
+SWING_S = 0.1  # a touchdown ends at least this long off the ground (else it is a bounce)
+GRAVITY = 9.81
+
+
+def _touchdowns(loaded: np.ndarray) -> int:
+    """Loadings that follow at least SWING_S unloaded (a swing), not a bounce."""
+    swing = max(1, round(SWING_S / CONTROL_DT))
+    count, off = 0, swing  # the start counts as after a swing
+    for on in loaded:
+        if on:
+            if off >= swing:
+                count += 1
+            off = 0
+        else:
+            off += 1
+    return count
+
+
+def part_of(geom_name: str) -> str:
+    n = geom_name.lower()
+    if "foot" in n or "toe" in n:
+        return "feet"
+    if "tail" in n:
+        return "tail"
+    if any(k in n for k in ("head", "skull", "neck", "torso")):
+        return "head_neck_torso"
+    return "legs"
+
+
+def gait_metrics(built: BuiltModel, states: np.ndarray, sensordata: np.ndarray,
+                 targets: np.ndarray, state_spec: int) -> dict[str, Any]:
+    """The gait of one recorded episode: `states` (T + 1, nstate), `sensordata` (T + 1, n),
+    `targets` (T, nu), the actuator inputs of each tick."""
+    m = built.model
+    d = mujoco.MjData(m)
+    substeps = round(CONTROL_DT / m.opt.timestep)
+    ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+    part = [part_of(n) for n in names]
+    feet = sorted({g for g in range(m.ngeom) if part[g] == "feet"})
+    weight = float(m.body_subtreemass[0]) * GRAVITY
+    ticks = min(len(states) - 1, len(targets))
+    vertical = {p: 0.0 for p in PARTS}
+    horizontal = {p: np.zeros(2) for p in PARTS}
+    foot_force = np.zeros((ticks, len(feet)))  # mean over each tick's substeps
+    slip = np.zeros(len(feet))
+    peak, deepest = 0.0, 0.0
+    f6, vel6 = np.zeros(6), np.zeros(6)
+    h = m.opt.timestep
+    for k in range(ticks):
+        if not np.all(np.isfinite(states[k])):
+            ticks = k
+            break
+        mujoco.mj_setState(m, d, states[k], state_spec)
+        d.ctrl[:] = targets[k]
+        for _ in range(substeps):
+            # mj_step's contacts and forces are those of the state it stepped from.
+            mujoco.mj_step(m, d)
+            total = 0.0
+            for i in range(d.ncon):
+                c = d.contact[i]
+                if ground not in (c.geom1, c.geom2):
+                    continue
+                other = c.geom2 if c.geom1 == ground else c.geom1
+                mujoco.mj_contactForce(m, d, i, f6)
+                world = c.frame.reshape(3, 3).T @ f6[:3]  # on geom2, world axes
+                on_body = world if c.geom1 == ground else -world
+                fz = float(on_body[2])
+                total += fz
+                deepest = max(deepest, -float(c.dist))
+                vertical[part[other]] += fz * h
+                horizontal[part[other]] += on_body[:2] * h
+                if other in feet:
+                    j = feet.index(other)
+                    foot_force[k, j] += fz / substeps
+                    if fz > LOADED_BW * weight:
+                        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, other,
+                                                 vel6, 0)
+                        v = vel6[3:] + np.cross(vel6[:3], c.pos - d.geom_xpos[other])
+                        slip[j] += float(np.hypot(v[0], v[1])) * h
+            peak = max(peak, total)
+    foot_force = foot_force[:ticks]
+    loaded = foot_force > LOADED_BW * weight
+    contacts = np.count_nonzero(loaded[1:] & ~loaded[:-1], axis=0)
+    touchdowns = np.array([_touchdowns(loaded[:, j]) for j in range(len(feet))], dtype=int)
+    layout = SensorLayout.of(m, built.joint_names, built.destination)
+    sd = sensordata[: ticks + 1]
+    torso = sd[:, layout.slices["torso_pos"]]
+    distance = float(np.hypot(*(torso[-1, :2] - torso[0, :2])))
+    eyes = sd[:, layout.slices["eyes_pos"]].reshape(-1, 2, 3)
+    eye_goal = np.hypot(eyes[..., 0] - built.destination[0],
+                        eyes[..., 1] - built.destination[1]).min(axis=1)
+    arrived = np.flatnonzero(eye_goal <= ARRIVAL_M * built.scale)
+    arrival_tick = int(arrived[0]) if arrived.size else None
+    seconds = ticks * CONTROL_DT
+    force = sd[:-1, layout.slices["force"]]
+    qvel = sd[:-1, layout.slices["qvel"]]
+    work = float(np.sum(np.maximum(force * qvel, 0.0)) * CONTROL_DT)
+    total_vertical = sum(vertical.values())
+
+    def num(v: float) -> float | None:
+        return float(v) if math.isfinite(v) else None
+
+    until = arrival_tick if arrival_tick else ticks
+    reach = float(np.hypot(*(torso[until, :2] - torso[0, :2])))
+    foot_names = [names[g] for g in feet]
+    return {
+        "seconds": num(seconds),
+        "mean_speed_m_s": num(distance / seconds) if seconds else None,
+        "arrival_time_s": None if arrival_tick is None else arrival_tick * CONTROL_DT,
+        "speed_until_arrival_m_s": num(reach / (until * CONTROL_DT)) if until else None,
+        "cadence_steps_s": num(float(touchdowns.sum()) / seconds) if seconds else None,
+        "stride_length_m": {n: num(distance / t) if t else None
+                            for n, t in zip(foot_names, touchdowns.tolist(), strict=True)},
+        "duty_factor": {n: float(f) for n, f in zip(foot_names, loaded.mean(axis=0),
+                                                    strict=True)},
+        # Loadings that follow less than SWING_S off the ground: bounces within a stance.
+        "bounces_per_stance": {n: num((int(c) - int(t)) / t) if t else None
+                               for n, c, t in zip(foot_names, contacts.tolist(),
+                                                  touchdowns.tolist(), strict=True)},
+        "foot_slip_m": {n: float(s) for n, s in zip(foot_names, slip, strict=True)},
+        "foot_slip_per_stance_m": {
+            n: num(float(s) / t) if t else None
+            for n, s, t in zip(foot_names, slip, touchdowns.tolist(), strict=True)},
+        "foot_slip_per_distance": num(float(slip.sum()) / distance) if distance else None,
+        # ≈ seconds when the ground carries the weight and nothing else does (a check).
+        "vertical_impulse_body_weight_s": num(total_vertical / weight),
+        "vertical_impulse_share": {p: num(vertical[p] / total_vertical) if total_vertical
+                                   else None for p in PARTS},
+        # Along +x, towards the paper's destination: > 0 pushes forward, < 0 brakes.
+        "net_horizontal_impulse_n_s": {p: float(horizontal[p][0]) for p in PARTS},
+        "peak_ground_force_bw": num(peak / weight),
+        "deepest_penetration_m": float(deepest),
+        "mechanical_cost_of_transport": num(work / (weight * distance)) if distance else None,
+        "distance_m": distance,
+    }
