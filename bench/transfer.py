@@ -17,18 +17,16 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from calibration.scaling import adapt_brain, time_factor
-from controller import genome as genome_io
-from controller.brain import brain_from_dict
 from sim.replay import replay, report
 from sim.variants import build_variant
+from trex.genomes import read_genome
 
 
 def main() -> None:
     path = sys.argv[1] if len(sys.argv) > 1 else "results/tail/best.npz"
-    vec, meta = genome_io.load(path)
-    brain = brain_from_dict(meta.extra.get("brain", {}))
-    steps = int(meta.extra.get("steps", 3000))
-    full_model = build_variant(meta.model)
+    g = read_genome(path)
+    vec, brain, steps = g.vector, g.brain, g.steps
+    full_model = build_variant(g.model)
     full = report(replay(full_model, vec, brain, steps)[0], steps)
     rig_model = build_variant("rig")
     s = rig_model.scale

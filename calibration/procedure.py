@@ -8,7 +8,8 @@
    small margin so a goal never presses the mechanical stop.
 4. With `write_eeprom`, Homing Offset moves each zero to 2048 and the file records the
    shifted values; `store_in_eeprom` then writes the offsets and the limits (Min/Max
-   Position Limit) into the servos, once the file is safely saved.
+   Position Limit) into the servos, once the file is safely saved. Without it, the file
+   records the offsets the servos hold. The procedure itself writes only Torque Enable.
 """
 
 from __future__ import annotations
@@ -52,11 +53,13 @@ def run_procedure(bus: ServoBus, joints: list[str], ids: list[int], prompts: Pro
     models = bus.ping_all(ids)
     for i in ids:
         bus.write(i, models[i], "torque_enable", 0)
-    read = {i: (lambda i=i: bus.read(i, models[i], "present_position")) for i in ids}
+    # Measure the motor's own position (Present Position less the Homing Offset the servo
+    # holds now), so nothing is written to EEPROM before the file is saved and the file can
+    # record whichever offset the servos will hold.
+    held = {i: bus.read(i, models[i], "homing_offset") for i in ids}
+    read = {i: (lambda i=i: bus.read(i, models[i], "present_position") - held[i])
+            for i in ids}
     prompts.say("Torque is off on every servo: the legs move freely by hand.")
-    if write_eeprom:
-        for i in ids:  # measure raw positions; offsets are written at the end
-            bus.write(i, models[i], "homing_offset", 0)
     prompts.wait("Hold the rig in the zero pose (both legs straight down) and press Enter.")
     zero = {i: read[i]() for i in ids}
     result = []
@@ -84,7 +87,7 @@ def run_procedure(bus: ServoBus, joints: list[str], ids: list[int], prompts: Pro
             raise CalibrationError(f"{name} (servo {i}): both ends lie on the same side of "
                                    f"zero; nothing was written, run it again")
         direction = 1 if plus > zero[i] else -1
-        offset = 2048 - zero[i] if write_eeprom else 0
+        offset = 2048 - zero[i] if write_eeprom else held[i]
         result.append(JointCalibration(name, i, models[i].name, zero[i] + offset, direction,
                                        max(0, lo + MARGIN_TICKS + offset),
                                        min(4095, hi - MARGIN_TICKS + offset), offset))

@@ -24,6 +24,7 @@ import math
 import os
 import zipfile
 from dataclasses import asdict, dataclass, field
+from typing import BinaryIO
 
 import numpy as np
 
@@ -91,10 +92,15 @@ class GenomeMeta:
 
 
 def save(path: str | os.PathLike[str], vector: np.ndarray, meta: GenomeMeta) -> None:
+    with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
+        write(f, vector, meta)
+
+
+def write(f: BinaryIO, vector: np.ndarray, meta: GenomeMeta) -> None:
+    """The genome file's bytes into an open file (`save` makes it atomic)."""
     vec = np.asarray(vector, dtype=float).reshape(-1)
     check_vector(vec[None, :])
-    with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
-        np.savez(f, genome=vec, meta=np.array(json.dumps(asdict(meta))))
+    np.savez(f, genome=vec, meta=np.array(json.dumps(asdict(meta))))
 
 
 def _meta(d: object, where: str) -> GenomeMeta:

@@ -12,6 +12,7 @@ import contextlib
 import math
 import os
 import threading
+import time
 import tty
 from collections.abc import Callable
 
@@ -20,7 +21,7 @@ import numpy as np
 from controller.brain import CONTROL_DT
 from controller.errors import TrexError
 from controller.interfaces import BodyState
-from hw.serial_lines import LineReader
+from hw.serial_lines import LineReader, SourceLost
 
 FIELDS = 18
 
@@ -42,8 +43,13 @@ def decode_body(line: bytes) -> BodyState:
 
 
 class BodyLink:
-    def __init__(self, url: str, initial: BodyState, timeout_s: float = 2.0):
+    """The newest body state from the twin's stream; a dead or silent stream (no line for
+    `stale_s`) raises SourceLost on the next read, so the deploy makes a safe stop."""
+
+    def __init__(self, url: str, initial: BodyState, timeout_s: float = 2.0,
+                 stale_s: float = 0.5):
         self.state, self.samples, self.bad_lines = initial, 0, 0
+        self.stale_s, self.updated = stale_s, time.monotonic()
         self._first = threading.Event()
         self._reader = LineReader(url, self._line, 1_000_000, "the twin's body link")
         if not self._first.wait(timeout_s):
@@ -58,9 +64,14 @@ class BodyLink:
             self.bad_lines += 1
             return
         self.samples += 1
+        self.updated = time.monotonic()
         self._first.set()
 
     def body_state(self) -> BodyState:
+        self._reader.check()
+        age = time.monotonic() - self.updated
+        if age > self.stale_s:
+            raise SourceLost(f"safe stop: no body state from the twin for {age:.2f} s")
         return self.state
 
     def close(self) -> None:

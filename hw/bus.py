@@ -20,7 +20,7 @@ import dynamixel_sdk as sdk
 import serial
 
 from controller.errors import TrexError
-from hw.control_table import BY_NUMBER, ServoModel
+from hw.control_table import BY_NUMBER, ServoModel, check_baud
 
 NO_REPLY_CAUSES = ("usual causes: wrong baud rate (X-series ship at 57600; check --baud), "
                    "no power on the servo bus, a USB latency timer of 16 ms "
@@ -115,7 +115,7 @@ class DynamixelBus:
     """
 
     def __init__(self, port: str, baud: int = 1_000_000, retries: int = 2):
-        self.port_name, self.baud, self.retries = port, int(baud), int(retries)
+        self.port_name, self.baud, self.retries = port, check_baud(baud), int(retries)
         self.port: WaitingPortHandler | None = None
         self.ph = sdk.PacketHandler(2.0)
         self.errors: Counter[str] = Counter()

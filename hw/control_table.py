@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+from controller.errors import ConfigError
+
 TICKS_PER_TURN = 4096
 CENTER_TICK = 2048  # Present Position 2048 is 0 rad
 VELOCITY_UNIT_RPM = 0.229
@@ -18,6 +20,14 @@ RETURN_DELAY_UNIT_S = 2e-6
 BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
               6: 4_000_000, 7: 4_500_000}
 POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
+
+
+def check_baud(baud: object, parameter: str = "baud") -> int:
+    """The bus speed as an X-series Baud Rate allows it, else a ConfigError naming it."""
+    if isinstance(baud, bool) or not isinstance(baud, int) or baud not in BAUD_RATES.values():
+        raise ConfigError(f"{parameter} {baud} is not an X-series rate; choose from "
+                          f"{', '.join(str(b) for b in BAUD_RATES.values())}")
+    return baud
 
 # Hardware Error Status bits
 HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_ENCODER, HW_ELECTRICAL_SHOCK, HW_OVERLOAD = 0, 2, 3, 4, 5

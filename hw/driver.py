@@ -199,15 +199,18 @@ class DynamixelJoints:
         if result != sdk.COMM_SUCCESS:
             self.bus_errors[result_kind(result)] += 1
 
-    def close(self) -> None:
-        """Torque off (default) or hold, then every servo's Torque Enable read back.
+    def close(self, hold: bool | None = None) -> None:
+        """Torque off, or hold (`hold`, default the options'), then every servo's Torque
+        Enable read back.
 
         `final_torque` is "off" only when every servo read back off ("hold" when asked to
-        hold and all read back on); otherwise it names the servos that are on or whose
-        state is unknown. A servo that cannot be reached is left to its Bus Watchdog,
-        which stops it within `watchdog_ticks` × 20 ms.
+        hold and all read back on); otherwise it names the servos that are on, off (when
+        holding) or whose state is unknown. A servo that cannot be reached is left to its
+        Bus Watchdog, which stops it within `watchdog_ticks` × 20 ms.
         """
-        hold = self.options.hold_on_exit and not self.options.dry_run
+        if hold is None:
+            hold = self.options.hold_on_exit
+        hold = hold and not self.options.dry_run
         on, unknown = [], []
         for dxl_id in self.ids:
             m = self.models[dxl_id]
@@ -227,15 +230,20 @@ class DynamixelJoints:
         elif not on and not unknown:
             self.final_torque = "off"
         else:
+            off = [i for i in self.ids if i not in on and i not in unknown]
             parts = ([f"on at servo {', '.join(map(str, on))}"] if on and not hold else []) + \
+                    ([f"off at servo {', '.join(map(str, off))}"] if off and hold else []) + \
                     ([f"unknown at servo {', '.join(map(str, unknown))}"] if unknown else [])
-            self.final_torque = "; ".join(parts) if parts else "hold"
+            self.final_torque = "; ".join((["hold"] if hold else []) + parts)
         if unknown:
             raise SafeStop(f"torque off not confirmed by servo(s) {unknown}; their Bus "
                            f"Watchdog stops them within "
                            f"{self.options.watchdog_ticks * 20} ms")
         if on and not hold:
             raise SafeStop(f"servo(s) {on} still report torque on after torque off")
+        if hold and len(on) != len(self.ids):
+            raise SafeStop(f"asked to hold, but servo(s) "
+                           f"{[i for i in self.ids if i not in on]} are not holding")
 
     # -- helpers --------------------------------------------------------------------------
     def _name(self, dxl_id: int | None) -> str:

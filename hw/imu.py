@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 
-from hw.serial_lines import LineReader
+from hw.serial_lines import LineReader, SourceLost
 
 
 class SerialImu:
@@ -35,6 +35,11 @@ class SerialImu:
         self.updated = time.monotonic()
 
     def attitude(self) -> tuple[float, float]:
+        """Pitch and roll (rad); SourceLost when the port died or, once it has spoken, it
+        has been silent for `stale_s`."""
+        self._reader.check()
+        if self.updated and not self.fresh():
+            raise SourceLost(f"safe stop: no IMU sample for {self.stale_s:g} s")
         return self.pitch, self.roll
 
     def fresh(self) -> bool:

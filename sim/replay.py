@@ -8,7 +8,7 @@ import os
 import mujoco
 import numpy as np
 
-from controller.brain import BrainConfig
+from controller.brain import CONTROL_DT, BrainConfig
 from controller.errors import ConfigError
 from sim.builder import BuiltModel
 from sim.evaluator import STATE_SPEC, EpisodeResult, EpisodeSpec, PopulationEvaluator, Recording
@@ -32,7 +32,7 @@ def report(result: EpisodeResult, steps: int) -> dict:
 
     out = {
         "steps": steps,
-        "seconds": steps / 60.0,
+        "seconds": steps * CONTROL_DT,
         "fitness": num(result.fitness[0]),
         "forward_distance_m": num(result.forward_distance_m[0]),
         "min_eye_distance_m": num(result.min_eye_distance_m[0]),

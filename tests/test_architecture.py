@@ -44,11 +44,13 @@ def test_import_direction(package):
     assert not bad, f"{package} must not import {sorted(FORBIDDEN[package])}: {bad}"
 
 
-def test_trex_is_the_only_root_that_imports_the_others():
-    # Nothing but trex imports trex (above); and only trex imports sim and hw together.
+def test_no_imports_by_name_below_trex():
+    """importlib would slip past the ast check above; below the composition root, nothing
+    imports a module by a string."""
     for package in ("calibration", "controller", "hw", "sim"):
         for path in (ROOT / package).rglob("*.py"):
-            assert not {"sim", "hw"} <= imported_roots(path), path
+            text = path.read_text()
+            assert "import_module" not in text and "__import__" not in text, path
 
 
 def test_five_top_level_packages():

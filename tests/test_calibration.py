@@ -254,3 +254,34 @@ def test_check_refuses_a_zero_outside_its_own_limits(tmp_path):
     path.write_text(json.dumps(d))
     with pytest.raises(FileFormatError, match=r"joints\[0\].zero_ticks: 100 lies outside"):
         Calibration.load(path)
+
+
+def test_an_aborted_procedure_leaves_the_servos_offsets_as_they_were(virtual_rig):
+    chain, bus = virtual_rig
+    for s in chain.servos:
+        s.set("homing_offset", 100)
+
+    def abort() -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_procedure(bus, ["a", "b", "c"], [1, 2, 3], ScriptedPrompts([abort]),
+                      write_eeprom=True)
+    assert [s.get("homing_offset") for s in chain.servos] == [100, 100, 100]
+
+
+def test_without_eeprom_the_file_records_the_offsets_the_servos_hold(virtual_rig):
+    chain, bus = virtual_rig
+    for s in chain.servos:
+        s.set("homing_offset", 100)
+    script = [lambda: [move(chain, i, 1800)() for i in (1, 2, 3)]]
+    for i in (1, 2, 3):
+        script += [move(chain, i, 2300), move(chain, i, 1300)]
+    calib = run_procedure(bus, ["a", "b", "c"], [1, 2, 3], ScriptedPrompts(script))
+    j = calib.joints[0]
+    assert j.homing_offset == 100 and j.zero_ticks == 1900  # what the servo reads there
+    from calibration.procedure import check_against_servos
+
+    for i in (1, 2, 3):
+        move(chain, i, 1800)()
+    assert check_against_servos(calib, bus, "rig.json") == []

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -281,3 +282,73 @@ def test_a_foreign_checkpoint_is_refused_before_anything_is_written(tmp_path):
     with pytest.raises(TrexError, match="best_genome must be 81"):
         trex.evolve(None, out=out, resume=True)
     assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+
+
+# -- after the review ------------------------------------------------------------------
+def test_hold_never_survives_a_safe_stop(tmp_path):
+    chain, cal = rig_chain(tmp_path, "overload=60@3")
+    with VirtualBus(chain) as vbus:
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=4, hold=True)
+    assert report.exit_code == 3 and "overload" in report.outcome
+    assert report.final_torque == "off"
+    assert all(s.get("torque_enable") == 0 for s in chain.servos)
+
+
+def test_a_stop_event_is_interrupted_and_a_stop_before_torque_energises_nothing(tmp_path):
+    chain, cal = rig_chain(tmp_path, chain_type=RecordingChain)
+    stop = threading.Event()
+    stop.set()
+    with VirtualBus(chain) as vbus:
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop)
+        assert report.outcome == "interrupted" and report.ticks == 0
+        assert (TORQUE_ENABLE, 1) not in [(a, v) for _, a, v in chain.writes]
+        stop = threading.Event()
+        threading.Timer(0.5, stop.set).start()
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop)
+    assert report.outcome == "interrupted" and 0 < report.ticks < 300
+    assert report.final_torque == "off"
+
+
+def test_a_lost_body_link_is_a_safe_stop(tmp_path):
+    with trex.emulate(model="rig", plant="twin") as emu:
+        body = emu.body_path
+        threading.Timer(1.0, emu.body.close).start()  # the twin's stream dies mid-run
+        report = trex.deploy(emu.port, _rig_genome(tmp_path), emu.calibration_path,
+                             duration_s=5, body=f"twin:{body}", max_speed=6)
+    assert report.exit_code == 3, report.outcome
+    assert "body state" in report.outcome or "lost" in report.outcome
+    assert report.final_torque == "off" and report.ticks < 5 * 60
+
+
+def _rig_genome(tmp_path):
+    from tests.conftest import built
+
+    g = tmp_path / "rig.npz"
+    genome_io.save(g, np.zeros(genome_io.N_GENES),
+                   genome_io.GenomeMeta("rig", list(built("rig").joint_names),
+                                        extra={"scale": 0.05}))
+    return g
+
+
+def test_resume_of_a_missing_folder_creates_nothing(tmp_path):
+    out = tmp_path / "not" / "there"
+    with pytest.raises(TrexError, match="no such run folder"):
+        trex.evolve(None, out=out, resume=True)
+    assert not (tmp_path / "not").exists()
+
+
+def test_an_extended_run_reruns_from_its_config(tmp_path):
+    out = tmp_path / "run"
+    trex.evolve({**SMALL, "generations": 2}, out=out)
+    extended = trex.evolve({**SMALL, "generations": 3}, out=out, resume=True)
+    again = trex.evolve(out / "config.toml", out=tmp_path / "again")
+    assert again.generations == 3 and again.best_fitness == extended.best_fitness
+
+
+def test_nested_leftovers_are_cleaned_on_resume(tmp_path):
+    out = tmp_path / "run"
+    trex.evolve({**SMALL, "generations": 1}, out=out)
+    (out / "..best.npz.abc.npz.def.npz").write_bytes(b"half")
+    (out / ".checkpoint.npz.xyz.npz").write_bytes(b"half")
+    trex.evolve(None, out=out, resume=True)
+    assert not RunFolder(out).leftovers()

@@ -25,13 +25,15 @@ from trex.evolution import (
 )
 from trex.genomes import GenomeFile, read_genome
 from trex.models import calibration_for_model, describe_model
+from trex.oscillator import CpgReport, cpg
 from trex.parity import ParityReport, parity  # after the submodule: the name is the call
 from trex.replaying import ReplayReport, replay
 
 __all__ = [
-    "PRESETS", "DeployReport", "DeploySession", "Emulation", "EmulationSpec", "EvolveSummary",
+    "PRESETS", "CpgReport", "DeployReport", "DeploySession", "Emulation", "EmulationSpec",
+    "EvolveSummary",
     "GenomeFile", "ParityReport", "ReplayReport", "RunConfig", "calibrate",
-    "calibration_for_model", "check_calibration", "config_from_dict", "deploy",
+    "calibration_for_model", "check_calibration", "config_from_dict", "cpg", "deploy",
     "describe_model", "emulate", "evolve", "load_config", "parity", "read_genome", "replay",
     "torque_report",
 ]

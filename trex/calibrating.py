@@ -102,7 +102,7 @@ def torque_report(genome: str | os.PathLike[str], rig_scale: float | None = None
         raise ConfigError(f"{genome}: {g.steps} steps are more than the torque report "
                           f"records ({MAX_RECORDED_STEPS}, one hour)")
     built = build_variant(g.model, scale=g.scale)
-    read_genome(genome, joint_names=built.joint_names)
+    g.require_joints(built.joint_names)
     _result, rec = replay(built, g.vector, g.brain, g.steps, record=True)
     assert rec is not None
     layout = SensorLayout.of(built.model, built.joint_names, built.destination)

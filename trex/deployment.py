@@ -34,7 +34,9 @@ from controller.interfaces import BodyState
 from controller.realtime import LoopStats, RealtimeLoop
 from controller.static_body import AttitudeBody, StaticBody
 from hw.bus import BusError, DynamixelBus
+from hw.control_table import check_baud
 from hw.driver import DriverOptions, DynamixelJoints, SafeStop
+from hw.serial_lines import SourceLost
 from trex.genomes import read_genome
 
 OUTCOME_COMPLETED, OUTCOME_INTERRUPTED = "completed", "interrupted"
@@ -110,9 +112,10 @@ class DeploySession:
         self.joints: DynamixelJoints | None = None
         self.controller: Controller | None = None
         self.enabled = False  # torque writes have begun: errors from here are safe stops
-        self.stop_messages: list[str] = []
 
-    def start(self) -> None:
+    def start(self, stop: threading.Event | None = None) -> bool:
+        """Bring-up; torque goes on only if `stop` was not set meanwhile (returns whether
+        it did)."""
         calib = self.calibration
         models = self.bus.ping_all(list(calib.servo_ids))
         for j in calib.joints:
@@ -126,8 +129,11 @@ class DeploySession:
         self.controller = Controller(self.vector, self.brain, joints.joint_names, joints.limits,
                                      self.stance)
         self.controller.reset(joints.read().positions)
+        if stop is not None and stop.is_set():  # a signal during bring-up: never energise
+            return False
         self.enabled = True
         joints.enable()
+        return True
 
     def tick(self, period: int) -> np.ndarray:
         """Period `period` (k/60 s from the start): read, compute, command; the reading."""
@@ -156,23 +162,26 @@ class DeploySession:
         finally:
             gc.enable()
 
-    def close(self) -> None:
-        """Torque off (or hold) on every servo and read back; health last."""
+    def close(self, hold: bool | None = None) -> str | None:
+        """Torque off (or hold) on every servo and read back; health last. Returns why the
+        end state is not the one asked for (a servo still on, or unknown), else None."""
         if self.joints is None:
-            return
+            return None
         self.bus.recover()
+        problem = None
         try:
-            self.joints.close()
+            self.joints.close(hold)
         except SafeStop as e:
-            self.stop_messages.append(str(e))
+            problem = str(e)
         with contextlib.suppress(BusError):
             self.joints.health()
+        return problem
 
     def __enter__(self) -> DeploySession:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.close()
+        self.close(hold=False if exc[0] is not None else None)
 
 
 def standing_body(model: str, scale: float) -> tuple[np.ndarray, BodyState]:
@@ -243,11 +252,7 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
     """
     check_range("duration_s", duration_s, 0, MAX_DURATION_S, " s")
     check_range("max_speed", max_speed, 0, MAX_SPEED_RAD_S, " rad/s")
-    from hw.control_table import BAUD_RATES
-
-    if baud not in BAUD_RATES.values():
-        raise ConfigError(f"baud {baud} is not an X-series rate; choose from "
-                          f"{', '.join(str(b) for b in BAUD_RATES.values())}")
+    check_baud(baud)
     calib = Calibration.load(calibration)
     g = read_genome(genome)
     if list(g.joint_names) != list(calib.joint_names):
@@ -268,28 +273,31 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
                                           dry_run=dry_run))
     try:
         with signals_as_stop(stop, caught):
+            ended_well = False  # ran to its end or was interrupted (not an error)
             try:
                 bus.open()
-                session.start()
-                ticker = _Status(stats, session, status) if status else None
-                session.run(duration_s, loop=loop, stop=stop, stats=stats,
-                            on_tick=ticker.maybe_print if ticker else None)
-                if stats.interrupted or caught:
+                if session.start(stop):
+                    ticker = _Status(stats, session, status) if status else None
+                    session.run(duration_s, loop=loop, stop=stop, stats=stats,
+                                on_tick=ticker.maybe_print if ticker else None)
+                if stats.interrupted or caught or stop.is_set():
                     outcome = OUTCOME_INTERRUPTED
+                ended_well = True
             except KeyboardInterrupt:
-                outcome = OUTCOME_INTERRUPTED
-            except (SafeStop, BusError) as e:
+                outcome, ended_well = OUTCOME_INTERRUPTED, True
+            except (SafeStop, BusError, SourceLost) as e:
                 if not session.enabled:
                     raise  # nothing was energised: a plain refusal, exit 2
                 outcome = str(e)
             finally:
-                session.close()
+                # Hold only what ended as asked: after a safe stop or an error, torque goes off.
+                problem = session.close(hold=hold and ended_well and session.enabled)
+                if problem is not None and ended_well:
+                    outcome = f"safe stop: {problem}"  # the end state was not the one asked
                 bus.close()
     finally:
         if close_source is not None:
             close_source()
-    if caught and outcome == OUTCOME_COMPLETED:
-        outcome = OUTCOME_INTERRUPTED
     joints = session.joints
     summary = stats.summary()
     return DeployReport(

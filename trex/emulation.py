@@ -13,12 +13,13 @@ import contextlib
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from calibration.record import Calibration
+from controller.atomic import check_writable
 from controller.errors import ConfigError
 from hw.body_link import BodyStream
-from hw.control_table import BAUD_RATES, MODELS
+from hw.control_table import BAUD_RATES, MODELS, check_baud
 from hw.ids import MAX_ID
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
@@ -43,7 +44,6 @@ class EmulationSpec:
     fault_seed: int = 0
     baud: int = 1_000_000  # the servos' configured Baud Rate
     wire_accurate: bool = False  # delay replies by the byte time plus Return Delay Time
-    extra: dict = field(default_factory=dict)
 
     def check(self) -> None:
         if self.servo_model not in MODELS:
@@ -53,16 +53,23 @@ class EmulationSpec:
             raise ConfigError(f"plant {self.plant!r}: choose servo or twin")
         if self.plant == "twin" and self.model != "rig":
             raise ConfigError("plant twin needs model rig (the twin to run)")
-        if self.baud not in BAUD_RATES.values():
-            raise ConfigError(f"baud {self.baud} is not an X-series rate; choose from "
-                              f"{', '.join(str(b) for b in BAUD_RATES.values())}")
+        check_baud(self.baud)
         chosen = sum(x is not None for x in (self.servos, self.ids, self.model))
         if chosen == 0:
             raise ConfigError("say which servos: servos N, ids 1,2,… or model NAME")
         if chosen > 1:
             raise ConfigError("give one of servos, ids and model, not several")
-        if self.servos is not None and not 1 <= self.servos <= MAX_ID:
-            raise ConfigError(f"servos must be between 1 and {MAX_ID}, got {self.servos}")
+        if self.servos is not None and (isinstance(self.servos, bool) or not isinstance(
+                self.servos, int) or not 1 <= self.servos <= MAX_ID):
+            raise ConfigError(f"servos must be a whole number from 1 to {MAX_ID}, got "
+                              f"{self.servos!r}")
+        if self.ids is not None and (not self.ids or len(set(self.ids)) != len(self.ids) or any(
+                isinstance(i, bool) or not isinstance(i, int) or not 0 <= i <= MAX_ID
+                for i in self.ids)):
+            raise ConfigError(f"ids must be distinct whole numbers from 0 to {MAX_ID}, got "
+                              f"{list(self.ids)}")
+        if isinstance(self.fault_seed, bool) or not isinstance(self.fault_seed, int):
+            raise ConfigError(f"fault_seed must be a whole number, got {self.fault_seed!r}")
         if self.fault_seed < 0:
             raise ConfigError(f"fault_seed must be 0 or more, got {self.fault_seed}")
 
@@ -104,14 +111,14 @@ class Emulation:
 
             assert self.calibration is not None  # check(): the twin needs model rig
             self.twin = attach_twin(self.chain, self.calibration, build_variant("rig"))
+        if calibration_path is not None:
+            if self.calibration is None:
+                raise ConfigError("calibration_path needs model (the joints to calibrate: "
+                                  "--model)")
+            check_writable(calibration_path, "calibration_path", (".json",))
+        self._asked_path = calibration_path
         self._tmp: str | None = None
         self.calibration_path: str | None = None
-        if self.calibration is not None:
-            if calibration_path is None:
-                self._tmp = tempfile.mkdtemp(prefix="trex-emulate-")
-                calibration_path = os.path.join(self._tmp, "calibration.json")
-            self.calibration.save(calibration_path)
-            self.calibration_path = str(calibration_path)
         self.bus = VirtualBus(self.chain, wire_accurate=spec.wire_accurate)
         self.body: BodyStream | None = None
 
@@ -130,6 +137,13 @@ class Emulation:
             return self.twin.body_state()
 
     def __enter__(self) -> Emulation:
+        if self.calibration is not None:
+            path = self._asked_path
+            if path is None:
+                self._tmp = tempfile.mkdtemp(prefix="trex-emulate-")
+                path = os.path.join(self._tmp, "calibration.json")
+            self.calibration.save(path)
+            self.calibration_path = str(path)
         self.bus.start()
         if self.twin is not None:
             self.body = BodyStream(self._twin_sample)

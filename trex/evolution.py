@@ -109,6 +109,8 @@ class EvolutionRun:
                                       f"used") from None
         self.folder.mark_held()
         self.folder.clean()
+        # The folder reruns to what it holds: generations, workers … as this run has them.
+        self.folder.write_config(toml_safe(asdict(self.cfg)))
         if cp is None:  # killed before its first generation: start from the beginning
             return
         self.history = cp.history
@@ -308,7 +310,7 @@ def evolve(config: RunConfig | dict | str | os.PathLike[str] | None = None,
     built = build_variant(cfg.model, scale=cfg.scale)
     evaluation, close = make_evaluation(cfg, address)
     try:
-        with RunFolder(folder).held() as held:
+        with RunFolder(folder).held(create=not resume) as held:
             run = EvolutionRun(held, cfg, built.joint_names, evaluation, resume=resume)
             if started is not None:
                 started(folder)

@@ -37,6 +37,12 @@ class GenomeFile:
     def joint_names(self) -> tuple[str, ...]:
         return tuple(self.meta.joint_names)
 
+    def require_joints(self, names: tuple[str, ...] | list[str]) -> None:
+        """Refuse a body whose joints are not the ones this genome drives."""
+        if list(names) != list(self.meta.joint_names):
+            raise GenomeError(f"{self.path}: genome drives joints {self.meta.joint_names}, "
+                              f"the body has {list(names)}")
+
 
 def read_genome(path: str | os.PathLike[str], model: str | None = None,
                 joint_names: tuple[str, ...] | list[str] | None = None) -> GenomeFile:

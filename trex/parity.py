@@ -104,7 +104,9 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
     loop_clock = LoopClock() if clock == "loop" else None
     chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints},
                          clock=loop_clock or time.monotonic)
-    twin = attach_twin(chain, calib, built)
+    # The twin zeroes its actuators' gains while torque is off: its own compiled model, so
+    # the direct run's model is never touched.
+    twin = attach_twin(chain, calib, built._replace(model=built.spec.compile()))
     # The host loop and the virtual servos' thread share this process's GIL; a short
     # switch interval hands it over within 0.1 ms instead of Python's default 5 ms.
     switch = sys.getswitchinterval()

@@ -78,7 +78,7 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
         built = load_model_file(model_file, morphology(name), g.scale)
     else:
         built = build_variant(name, scale=g.scale)
-    read_genome(genome, model=name, joint_names=built.joint_names)
+    g.require_joints(built.joint_names)
     n = g.steps if steps is None else steps
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_STEPS:
         raise ConfigError(f"steps must be between 1 and {MAX_STEPS}, got {n}")

@@ -75,11 +75,13 @@ class RunFolder:
         return self.path / name
 
     # -- the lock -------------------------------------------------------------------
-    def acquire(self) -> None:
-        """Create the folder if need be and lock it; refuse if another run holds it."""
+    def acquire(self, create: bool = True) -> None:
+        """Lock the folder (creating it if `create`); refuse if another run holds it."""
         if self.path.exists() and not self.path.is_dir():
             raise ConfigError(f"out {self.path}: is a file, not a run folder; choose a "
                               f"folder name")
+        if not create and not self.path.is_dir():
+            raise FileFormatError(f"out {self.path}: no such run folder to resume")
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             fd = os.open(self.path, os.O_RDONLY)
@@ -110,8 +112,8 @@ class RunFolder:
         self._lock_fd = None
 
     @contextlib.contextmanager
-    def held(self) -> Iterator[RunFolder]:
-        self.acquire()
+    def held(self, create: bool = True) -> Iterator[RunFolder]:
+        self.acquire(create)
         try:
             yield self
         finally:
@@ -120,7 +122,7 @@ class RunFolder:
     # -- contents -------------------------------------------------------------------
     def leftovers(self) -> list[Path]:
         """Temporary files a killed run left behind (controller.atomic's `.NAME.*`)."""
-        return [p for name in (*OWN_FILES, LOCK) for p in self.path.glob(f".{name}.*")]
+        return [p for name in (*OWN_FILES, LOCK) for p in self.path.glob(f".*{name}.*")]
 
     def clean(self) -> None:
         for p in self.leftovers():
@@ -207,7 +209,8 @@ class RunFolder:
             hist.write_text(history_csv(cp.history))
             best = self._temp(BEST)
             prepared.append((BEST, best))
-            genome_io.save(best, cp.best_genome, best_meta)
+            with open(best, "wb") as f:
+                genome_io.write(f, cp.best_genome, best_meta)
             for name, tmp in list(prepared):
                 os.replace(tmp, self.file(name))
                 prepared.remove((name, tmp))

@@ -22,6 +22,8 @@ from controller.fitness import TERMS, FitnessAccumulator
 from sim.builder import BuiltModel
 from trex.genomes import read_genome
 
+MAX_CATCH_UP = 30  # ticks run before one frame at most (half a second of gait)
+
 
 def has_display() -> bool:
     if not sys.platform.startswith("linux"):
@@ -63,7 +65,7 @@ def resolve_model(genome: str | None, model: str | None, model_file: str | None
     built = (load_model_file(model_file, morphology(name), scale) if model_file
              else build_variant(name, scale=scale))
     if g is not None:
-        read_genome(genome, joint_names=built.joint_names)  # type: ignore[arg-type]
+        g.require_joints(built.joint_names)
     return built, g
 
 
@@ -108,6 +110,9 @@ def _run_live(body: Any, viewer: Any, seconds: float | None) -> int:
         # Every tick that is due by now, then one frame: a slow renderer (software GL)
         # costs frames, never the gait's real-time pace.
         due = int((time.perf_counter() - start) / CONTROL_DT) + 1
+        if due - body.ticks > MAX_CATCH_UP:  # a long stall: resume from now, not in a burst
+            start = time.perf_counter() - body.ticks * CONTROL_DT
+            due = body.ticks + 1
         due = due if last is None else min(due, last)
         with viewer.lock():
             while body.ticks < due:

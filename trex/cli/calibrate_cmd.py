@@ -7,7 +7,8 @@ import json
 
 from trex.calibrating import DEFAULT_JOINTS
 
-FLAGS = {"rig_scale": "--rig-scale", "out": "--out", "joints": "--joints", "ids": "--ids"}
+FLAGS = {"rig_scale": "--rig-scale", "out": "--out", "joints": "--joints", "ids": "--ids",
+         "baud": "--baud"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -34,7 +35,7 @@ def run(args: argparse.Namespace, prompts=None) -> int:
     import sys
 
     from controller.errors import ConfigError
-    from hw.control_table import BAUD_RATES
+    from hw.control_table import check_baud
     from trex.calibrating import calibrate, check_calibration, torque_report
 
     given = [f for f, v in (("--check", args.check), ("--torque-report", args.torque_report),
@@ -42,9 +43,7 @@ def run(args: argparse.Namespace, prompts=None) -> int:
     if len(given) > 1:
         raise ConfigError(f"give one of --check, --torque-report and --out, not "
                           f"{' and '.join(given)}")
-    if args.baud not in BAUD_RATES.values():
-        raise ConfigError(f"--baud {args.baud} is not an X-series rate; choose from "
-                          f"{', '.join(str(b) for b in BAUD_RATES.values())}")
+    check_baud(args.baud)
     if args.torque_report is not None:
         report = torque_report(args.torque_report, args.rig_scale)
         for r in report["joints"]:

@@ -18,7 +18,8 @@ from controller.errors import ConfigError
 
 FLAGS = {"servos": "--servos", "ids": "--ids", "servo_model": "--servo-model",
          "model": "--model", "plant": "--plant", "faults": "--faults",
-         "fault_seed": "--fault-seed", "baud": "--baud", "seconds": "--seconds"}
+         "fault_seed": "--fault-seed", "baud": "--baud", "seconds": "--seconds",
+         "calibration_path": "--write-calibration"}
 MAX_SECONDS = 1e7  # about 16 weeks
 
 
@@ -45,17 +46,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.atomic import check_writable
     from hw.ids import parse_ids
     from trex.emulation import Emulation, EmulationSpec
 
     if args.seconds is not None and not (math.isfinite(args.seconds)
                                          and 0 < args.seconds <= MAX_SECONDS):
         raise ConfigError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
-    if args.write_calibration is not None:
-        if not args.model:
-            raise ConfigError("--write-calibration needs --model (the joints to calibrate)")
-        check_writable(args.write_calibration, "--write-calibration", (".json",))
     ids = tuple(parse_ids(args.ids, "--ids")) if args.ids else None
     if ids is not None and args.servos is not None and len(ids) != args.servos:
         raise ConfigError(f"--servos {args.servos} but --ids names {len(ids)}; give one of "
