@@ -10,6 +10,8 @@ import threading
 from collections.abc import Callable
 from typing import Protocol
 
+from controller.errors import TrexError
+
 
 class Prompts(Protocol):
     def say(self, text: str) -> None: ...
@@ -28,8 +30,10 @@ class TerminalPrompts:
     def wait(self, text: str, live: Callable[[], str] | None = None) -> None:
         print(f"{text} [Enter]", file=self.stream, flush=True)
         done = threading.Event()
+        got: list[str] = []
+
         def read_line() -> None:
-            sys.stdin.readline()
+            got.append(sys.stdin.readline())
             done.set()
 
         reader = threading.Thread(target=read_line, daemon=True)
@@ -39,6 +43,9 @@ class TerminalPrompts:
                 print("\r  " + live().ljust(70), end="", file=self.stream, flush=True)
         if live is not None:
             print(file=self.stream)
+        if got == [""]:  # end of input: nobody will ever press Enter
+            raise TrexError("standard input is closed: the guided calibration needs someone "
+                            "at the keyboard to press Enter; nothing was saved")
 
 
 class ScriptedPrompts:

@@ -20,6 +20,8 @@ from controller.errors import FileFormatError
 VERSION = 1
 DEFAULT_RIG_SCALE = 1.0 / 20.0  # 1:20 with XL430-W250 servos (docs/calibration.md)
 POSITION_RANGE = (0, 4095)  # single-turn position mode
+# A rig from 1:100 (a 12 cm animal) to full size; the CPG runs √(1/scale) times faster.
+RIG_SCALES = (0.01, 1.0)
 # The servo models a calibration may name (hw.control_table.MODELS; a test keeps them equal).
 SERVO_MODELS = ("xl430", "xm430")
 
@@ -101,8 +103,9 @@ class Calibration:
                                  f"reads (expected {VERSION})")
         scale = raw.get("rig_scale", DEFAULT_RIG_SCALE)
         if isinstance(scale, bool) or not isinstance(scale, int | float) or \
-                not math.isfinite(scale) or not 0 < scale <= 10:
-            raise bad("rig_scale", f"must be a number in (0, 10], got {scale!r}")
+                not math.isfinite(scale) or not RIG_SCALES[0] <= scale <= RIG_SCALES[1]:
+            raise bad("rig_scale", f"must be a number in [{RIG_SCALES[0]:g}, "
+                                   f"{RIG_SCALES[1]:g}], got {scale!r}")
         joints_raw = raw.get("joints")
         if not isinstance(joints_raw, list) or not joints_raw:
             raise bad("joints", "missing or empty; expected a list of joints")

@@ -141,8 +141,10 @@ def load(
     if os.path.isdir(path):
         raise GenomeError(f"{where}: is a folder, not a genome file (a run folder holds "
                           f"best.npz)")
-    if not os.path.isfile(path):
+    if not os.path.exists(path):
         raise GenomeError(f"{where}: no such genome file")
+    if not os.path.isfile(path):
+        raise GenomeError(f"{where}: not a regular file (a genome is an .npz file)")
     try:
         z = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:

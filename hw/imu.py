@@ -42,6 +42,13 @@ class SerialImu:
             raise SourceLost(f"safe stop: no IMU sample for {self.stale_s:g} s")
         return self.pitch, self.roll
 
+    def wait_first(self, timeout_s: float = 2.0) -> bool:
+        """Wait (bounded) for the first valid sample; False if none came."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not self.updated and self._reader.lost is None:
+            time.sleep(0.01)
+        return bool(self.updated)
+
     def fresh(self) -> bool:
         return time.monotonic() - self.updated < self.stale_s
 

@@ -24,6 +24,19 @@ TORSO_BODY = "torso"
 TORSO_SITE = "torso_centre"
 EYE_SITES = ("eye_left", "eye_right")
 DESTINATION_SITE = "destination"
+GROUND_GEOM = "ground"
+# contact sensor -> (what it matches on the body side, name): a subtree (XBODY) or one body.
+CONTACT_SENSORS: dict[str, tuple[mujoco.mjtObj, str]] = {
+    "contact_left_foot": (mujoco.mjtObj.mjOBJ_XBODY, "left_foot"),
+    "contact_right_foot": (mujoco.mjtObj.mjOBJ_XBODY, "right_foot"),
+    "contact_tail": (mujoco.mjtObj.mjOBJ_XBODY, "tail_1"),
+    "contact_torso": (mujoco.mjtObj.mjOBJ_BODY, "torso"),  # the torso's and the neck's geoms
+    "contact_head": (mujoco.mjtObj.mjOBJ_XBODY, "head"),
+    "contact_left_thigh": (mujoco.mjtObj.mjOBJ_BODY, "left_thigh"),
+    "contact_left_shin": (mujoco.mjtObj.mjOBJ_BODY, "left_shin"),
+    "contact_right_thigh": (mujoco.mjtObj.mjOBJ_BODY, "right_thigh"),
+    "contact_right_shin": (mujoco.mjtObj.mjOBJ_BODY, "right_shin"),
+}
 
 
 class BuiltModel(NamedTuple):
@@ -256,6 +269,16 @@ def _add_actuators_and_sensors(spec: mujoco.MjSpec, m: Morphology, k: _Scaled) -
     for name in joint_names(m):
         spec.add_sensor(name=f"{name}_force", type=mujoco.mjtSensor.mjSENS_ACTUATORFRC,
                         objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=name)
+    # The ground's net force on each body part (world frame) and whether it touches: the
+    # evaluator reads contacts from sensordata, batched, with no per-contact Python.
+    found_and_force = (1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)) | \
+        (1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE))
+    netforce = 3  # the contact sensor's reduce="netforce"
+    for sensor, (objtype, body) in CONTACT_SENSORS.items():
+        spec.add_sensor(name=sensor, type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=GROUND_GEOM,
+                        reftype=objtype, refname=body,
+                        intprm=[found_and_force, netforce, 1])
 
 
 def _add_world(spec: mujoco.MjSpec, m: Morphology, k: _Scaled, destination: np.ndarray) -> None:

@@ -30,9 +30,11 @@ from controller.fitness import FitnessAccumulator, FitnessSpec
 from controller.interfaces import BodyState
 from controller.observation import EyeGeometry, eye_geometry
 from sim.builder import STAND_KEY, BuiltModel, joint_limits
+from sim.contacts import ContactAccumulator, ContactSummary
 from sim.readout import SensorLayout
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+FALL_RULES = ("height", "contact")
 FALL_FRACTION = 0.6  # fallen: torso centre below this fraction of the band's lower edge
 
 
@@ -50,6 +52,7 @@ class EpisodeResult(NamedTuple):
     max_abs_pitch_rad: np.ndarray  # the torso's largest |pitch| over the episode
     final_pitch_rad: np.ndarray  # the torso's pitch at the end (nose-down positive)
     physics_steps: int
+    contacts: ContactSummary  # the ground's forces on each part (sim/contacts.py)
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,14 @@ class EpisodeSpec:
     steps: int = 3000
     early_stop: bool = False  # off by default; see docs/evolution.md for its effect on E
     record: bool = False  # keep every tick's physics state and sensordata (replay, video)
+    # "height": fallen when the torso centre drops below 60 % of its band (the paper's
+    # reading, the committed results'); "contact": also when the head, neck or torso — or,
+    # for a model whose tail may not touch, the tail — touches the ground.
+    fall_rule: str = "height"
+
+    def __post_init__(self) -> None:
+        if self.fall_rule not in FALL_RULES:
+            raise ValueError(f"fall_rule must be one of {FALL_RULES}, got {self.fall_rule!r}")
 
 
 class Recording(NamedTuple):
@@ -151,6 +162,7 @@ def _merge(parts: list[EpisodeResult]) -> EpisodeResult:
         max_abs_pitch_rad=cat("max_abs_pitch_rad"),
         final_pitch_rad=cat("final_pitch_rad"),
         physics_steps=sum(p.physics_steps for p in parts),
+        contacts=ContactSummary.concatenate([p.contacts for p in parts]),
     )
 
 
@@ -185,6 +197,10 @@ class _Lane:
         fell_time = np.full(P, np.nan)
         active = np.ones(P, dtype=bool)
         early = spec.early_stop
+        contacts = ContactAccumulator(layout, P, m.opt.timestep)
+        by_contact = spec.fall_rule == "contact"
+        tail_falls = not ev.built.morphology.tail_may_touch
+        touched = np.zeros(P, dtype=bool)  # a fall by contact in the last tick
         rec = self._start_recording(P, state, sd) if spec.record else None
         physics_steps = 0
         for t in range(spec.steps):
@@ -194,7 +210,7 @@ class _Lane:
             np.minimum(min_eye, _horizontal_eye_distance(geometry, body), out=min_eye,
                        where=active)
             np.maximum(max_pitch, np.abs(body.pitch), out=max_pitch, where=active)
-            fallen = (body.torso_height < ev.fall_height) & np.isnan(fell_time)
+            fallen = ((body.torso_height < ev.fall_height) | touched) & np.isnan(fell_time)
             fell_time[fallen] = t * CONTROL_DT
             if early:
                 active &= np.isnan(fell_time)
@@ -204,11 +220,16 @@ class _Lane:
             if n == 0:
                 break
             self._step(state, sd, ctrl, warm, st_out[:n], sd_out[:n], rows)
+            body_hit, tail_hit = contacts.add(sd_out[:n], rows, t)
+            if by_contact:
+                touched[rows] = body_hit | (tail_hit & tail_falls)
             physics_steps += n * nsub
             if rec is not None:
                 rec.states[t + 1], rec.sensordata[t + 1] = state, sd
                 rec.targets[t] = ctrl[:, 0, :]
         body = layout.body_state(sd)
+        last = touched & np.isnan(fell_time)  # a touch in the very last tick
+        fell_time[last] = spec.steps * CONTROL_DT
         final_eye = _horizontal_eye_distance(eye_geometry(body), body)
         terms = acc.terms()
         fitness = acc.total.copy()
@@ -226,7 +247,7 @@ class _Lane:
             final_eye_distance_m=final_eye,
             fell=~np.isnan(fell_time), fell_time_s=fell_time,
             max_abs_pitch_rad=max_pitch, final_pitch_rad=np.asarray(body.pitch).copy(),
-            physics_steps=physics_steps)
+            physics_steps=physics_steps, contacts=contacts.summary())
         return result, rec
 
     def _step(self, state: np.ndarray, sensordata: np.ndarray, ctrl: np.ndarray,

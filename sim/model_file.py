@@ -22,17 +22,34 @@ from sim.morphology import Morphology
 SENSOR_KINDS = ("qpos", "qvel", "force")
 
 
+def expected_sensors(names: tuple[str, ...]) -> dict[str, tuple[mujoco.mjtSensor, int]]:
+    """Each sensor the controller reads: its type and number of values."""
+    t = mujoco.mjtSensor
+    out = {f"{e}_pos": (t.mjSENS_FRAMEPOS, 3) for e in EYE_SITES}
+    out |= {f"{e}_dir": (t.mjSENS_FRAMEXAXIS, 3) for e in EYE_SITES}
+    out |= {"torso_pos": (t.mjSENS_FRAMEPOS, 3), "torso_quat": (t.mjSENS_FRAMEQUAT, 4)}
+    for kind, sensor in (("qpos", t.mjSENS_JOINTPOS), ("qvel", t.mjSENS_JOINTVEL),
+                         ("force", t.mjSENS_ACTUATORFRC)):
+        out |= {f"{n}_{kind}": (sensor, 1) for n in names}
+    return out
+
+
 def required_sensors(names: tuple[str, ...]) -> list[str]:
-    eyes = [f"{e}_{k}" for k in ("pos", "dir") for e in EYE_SITES]
-    return [*eyes, "torso_pos", "torso_quat", *(f"{n}_{k}" for k in SENSOR_KINDS for n in names)]
+    return list(expected_sensors(names))
 
 
 def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale: float
                     ) -> BuiltModel:
     """Compile `path`; the band and fitness weights come from `morphology` at `scale`."""
     where = str(path)
-    if not os.path.isfile(path):
+    if not where:
+        raise FileFormatError("model_file '': give an MJCF file name")
+    if os.path.isdir(path):
+        raise FileFormatError(f"{where}: is a folder, not an MJCF file")
+    if not os.path.exists(path):
         raise FileFormatError(f"{where}: no such MJCF file")
+    if not os.path.isfile(path):
+        raise FileFormatError(f"{where}: not a regular file")
     try:
         spec = mujoco.MjSpec.from_file(where)
         model = spec.compile()
@@ -60,6 +77,19 @@ def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale:
         raise ConfigError(f"{where}: lacks what the controller needs: {', '.join(missing)} "
                           f"(start from 'trex model --model {morphology.name} --export "
                           f"FILE.xml')")
+    wrong = [f"joint {n} is not a hinge" for n in names
+             if model.joint(n).type != mujoco.mjtJoint.mjJNT_HINGE]
+    for sensor, (kind, dim) in expected_sensors(names).items():
+        s = model.sensor(sensor)
+        if s.type != kind or s.dim != dim:
+            wrong.append(f"sensor {sensor} is not a {kind.name[7:].lower()} sensor of "
+                         f"{dim} value(s)")
+    key = model.key(STAND_KEY)
+    if not (np.all(np.isfinite(key.qpos)) and np.all(np.isfinite(key.ctrl))):
+        wrong.append(f"keyframe {STAND_KEY} holds a non-finite value")
+    if wrong:
+        raise ConfigError(f"{where}: {'; '.join(wrong)} (start from 'trex model --model "
+                          f"{morphology.name} --export FILE.xml')")
     # MJCF files hold 6 significant digits (MuJoCo's writer): 1/240 s reads 0.00416667.
     # The physics substeps per tick are the nearest whole number, and the timestep is set
     # to divide the tick exactly.

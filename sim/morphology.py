@@ -85,6 +85,7 @@ class Morphology:
     servo: ServoActuator | None = None
     default_scale: float = 1.0
     ground_friction: float = 1.0
+    tail_may_touch: bool = False  # the tail-support model stands on its tail (a tripod)
 
     def with_changes(self, **changes: object) -> Morphology:
         """A copy with some fields changed (the knob for tuning part sizes)."""
@@ -111,6 +112,7 @@ TAIL_SUPPORT = Morphology(
     height_band_m=(4.5, 5.0),
     fitness_weights=(1.0, 1.0, 2.0),
     hip_ahead_of_com=0.5,
+    tail_may_touch=True,
 )
 
 FULL_BIPED = Morphology(

@@ -13,14 +13,15 @@ from controller.errors import ConfigError
 
 
 def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_stop: bool,
-                    genomes: np.ndarray) -> tuple[np.ndarray, int]:
+                    fall_rule: str, genomes: np.ndarray) -> tuple[np.ndarray, int]:
     from controller.brain import brain_from_dict
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from sim.variants import build_variant
 
     built = build_variant(model, scale=scale)
     with PopulationEvaluator(built, brain_from_dict(brain),
-                             EpisodeSpec(steps=steps, early_stop=early_stop), workers=1) as ev:
+                             EpisodeSpec(steps=steps, early_stop=early_stop,
+                                         fall_rule=fall_rule), workers=1) as ev:
         r = ev.evaluate(genomes)
     return r.fitness, r.physics_steps
 
@@ -29,6 +30,7 @@ class RayEvaluation:
     """Callable genomes -> (fitness, physics steps), like the local evaluation."""
 
     def __init__(self, model: str, scale: float, brain: dict, steps: int, early_stop: bool,
+                 fall_rule: str = "height",
                  address: str | None = None, num_cpus: int | None = None,
                  chunks: int | None = None):
         try:
@@ -46,7 +48,7 @@ class RayEvaluation:
                 raise ConfigError(f"cannot reach a Ray cluster at {address or 'local'}: {e}; "
                                   f"start one with 'ray start --head' or drop --address") from None
         self.remote = ray.remote(_evaluate_chunk)
-        self.args = (model, scale, brain, steps, early_stop)
+        self.args = (model, scale, brain, steps, early_stop, fall_rule)
         self.chunks = chunks or max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def __call__(self, genomes: np.ndarray) -> tuple[np.ndarray, int]:

@@ -11,15 +11,18 @@ import numpy as np
 from controller.brain import CONTROL_DT, BrainConfig
 from controller.errors import ConfigError
 from sim.builder import BuiltModel
+from sim.contacts import GROUPS
 from sim.evaluator import STATE_SPEC, EpisodeResult, EpisodeSpec, PopulationEvaluator, Recording
 
 VIDEO_FPS = 30
 
 
 def replay(built: BuiltModel, genome: np.ndarray, brain: BrainConfig, steps: int,
-           record: bool = False) -> tuple[EpisodeResult, Recording | None]:
+           record: bool = False, fall_rule: str = "height"
+           ) -> tuple[EpisodeResult, Recording | None]:
     """One genome through the very evaluator evolution used, so E matches bit for bit."""
-    with PopulationEvaluator(built, brain, EpisodeSpec(steps=steps, record=record)) as ev:
+    spec = EpisodeSpec(steps=steps, record=record, fall_rule=fall_rule)
+    with PopulationEvaluator(built, brain, spec) as ev:
         result = ev.evaluate(np.asarray(genome, dtype=float)[None, :])
         return result, ev.last_recording
 
@@ -44,6 +47,17 @@ def report(result: EpisodeResult, steps: int) -> dict:
         "max_abs_pitch_deg": num(np.degrees(result.max_abs_pitch_rad[0])),
     }
     out.update({f"term_{k}": num(v[0]) for k, v in result.terms.items()})
+    c = result.contacts
+    total = float(c.vertical_impulse_n_s[0].sum())
+    out["contacts"] = {
+        "weight_share": {g: num(v / total) if total else None
+                         for g, v in zip(GROUPS, c.vertical_impulse_n_s[0], strict=True)},
+        "forward_impulse_n_s": {g: num(v) for g, v in zip(GROUPS, c.forward_impulse_n_s[0],
+                                                            strict=True)},
+        "peak_ground_force_n": num(c.peak_ground_force_n[0]),
+        "body_touch_time_s": num(c.body_touch_time_s[0]),
+        "tail_touch_time_s": num(c.tail_touch_time_s[0]),
+    }
     return out
 
 

@@ -38,3 +38,41 @@ def test_replay_prints_the_gait(capsys):
     assert main(["replay", "results/tail/best.npz", "--steps", "300"]) == 0
     out = capsys.readouterr().out
     assert "gait:" in out and "weight on feet" in out
+
+
+def test_the_evaluator_reads_the_same_contacts_batched(tail):
+    """The contact sensors the evaluator sums (no per-contact Python) agree with the
+    replay's contact-by-contact re-simulation."""
+    batched = tail["contacts"]["weight_share"]
+    for part, share in tail["gait"]["vertical_impulse_share"].items():
+        assert batched[part] == pytest.approx(share, abs=1e-4)
+    forward = tail["contacts"]["forward_impulse_n_s"]
+    for part, impulse in tail["gait"]["net_horizontal_impulse_n_s"].items():
+        assert forward[part] == pytest.approx(impulse, rel=1e-3, abs=50.0)
+
+
+def test_the_contact_fall_rule_sees_the_biped_on_its_snout():
+    import numpy as np
+
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from tests.conftest import built
+
+    outcomes = {}
+    for model in ("tail", "biped"):
+        g = trex.read_genome(f"results/{model}/best.npz")
+        for rule in ("height", "contact"):
+            with PopulationEvaluator(built(model), g.brain,
+                                     EpisodeSpec(steps=3000, fall_rule=rule)) as ev:
+                r = ev.evaluate(g.vector[None])
+            outcomes[model, rule] = (bool(r.fell[0]), float(r.fell_time_s[0]),
+                                     float(r.fitness[0]))
+    assert not outcomes["tail", "height"][0] and not outcomes["biped", "height"][0]
+    # The tail-support model may rest on its tail; the biped's skull lands at 34.3 s.
+    assert not outcomes["tail", "contact"][0]
+    assert outcomes["biped", "contact"][0]
+    assert outcomes["biped", "contact"][1] == pytest.approx(34.3, abs=0.05)
+    # The rule changes the verdict, not E (eq. (5) stays the paper's without early stop).
+    assert outcomes["biped", "contact"][2] == outcomes["biped", "height"][2]
+    with pytest.raises(ValueError):
+        EpisodeSpec(fall_rule="maybe")
+    assert np.isfinite(outcomes["tail", "contact"][2])

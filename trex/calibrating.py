@@ -12,7 +12,7 @@ import numpy as np
 
 from calibration.procedure import check_against_servos, run_procedure, store_in_eeprom
 from calibration.prompts import Prompts, TerminalPrompts
-from calibration.record import DEFAULT_RIG_SCALE, Calibration
+from calibration.record import DEFAULT_RIG_SCALE, RIG_SCALES, Calibration
 from calibration.scaling import scale_torque
 from controller.atomic import check_writable
 from controller.errors import ConfigError
@@ -22,7 +22,7 @@ from trex.genomes import read_genome
 
 DEFAULT_JOINTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee",
                   "right_ankle")
-MIN_RIG_SCALE, MAX_RIG_SCALE = 0.001, 10.0
+MIN_RIG_SCALE, MAX_RIG_SCALE = RIG_SCALES
 MAX_RECORDED_STEPS = 216_000  # an hour of ticks: a recording holds every tick's state
 
 

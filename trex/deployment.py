@@ -201,6 +201,10 @@ def open_body(spec: str, start: BodyState) -> tuple[BodySource, Callable[[], Non
         from hw.imu import SerialImu
 
         imu = SerialImu(spec[4:])
+        if not imu.wait_first():
+            imu.close()
+            raise ConfigError(f"body {spec}: no valid IMU line (PITCH_DEG,ROLL_DEG) within 2 s; "
+                              f"refusing before any torque is enabled")
         return AttitudeBody(start, imu.attitude), imu.close
     if spec.startswith("twin"):
         from hw.body_link import BodyLink
@@ -253,6 +257,9 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
     check_range("duration_s", duration_s, 0, MAX_DURATION_S, " s")
     check_range("max_speed", max_speed, 0, MAX_SPEED_RAD_S, " rad/s")
     check_baud(baud)
+    if hold and dry_run:
+        raise ConfigError("hold and dry_run together: a dry run never turns torque on, so "
+                          "there is nothing to hold")
     calib = Calibration.load(calibration)
     g = read_genome(genome)
     if list(g.joint_names) != list(calib.joint_names):

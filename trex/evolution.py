@@ -263,13 +263,15 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
         from sim.ray_backend import RayEvaluation
 
         remote = RayEvaluation(cfg.model, cfg.scale, cfg.brain, cfg.steps, cfg.early_stop,
+                               fall_rule=cfg.fall_rule,
                                address=address)
         return remote, remote.close
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from sim.variants import build_variant
 
     ev = PopulationEvaluator(build_variant(cfg.model, scale=cfg.scale), cfg.brain_config(),
-                             EpisodeSpec(steps=cfg.steps, early_stop=cfg.early_stop),
+                             EpisodeSpec(steps=cfg.steps, early_stop=cfg.early_stop,
+                                         fall_rule=cfg.fall_rule),
                              workers=cfg.workers)
 
     def evaluate(genomes: np.ndarray) -> tuple[np.ndarray, int]:

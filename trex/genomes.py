@@ -56,10 +56,12 @@ def read_genome(path: str | os.PathLike[str], model: str | None = None,
                           f"{', '.join(sorted(VARIANTS))}")
     extra = meta.extra
     scale = extra.get("scale", 1.0)
+    own = VARIANTS[meta.model].default_scale
     if isinstance(scale, bool) or not isinstance(scale, int | float) or \
-            not math.isfinite(scale) or not 0.001 <= scale <= 10:
-        raise GenomeError(f"{where}: metadata extra.scale must be a number in [0.001, 10], "
-                          f"got {scale!r}")
+            not math.isfinite(scale) or not math.isclose(scale, own):
+        # Physics is tuned per variant at its own size (trex/run_config.py says why).
+        raise GenomeError(f"{where}: metadata extra.scale must be model {meta.model}'s own "
+                          f"scale, {own:g}, got {scale!r}")
     steps = extra.get("steps", DEFAULT_STEPS)
     if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
         raise GenomeError(f"{where}: metadata extra.steps must be a whole number in "

@@ -151,7 +151,10 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     rig would, "loop": the loop's deadlines); `loop` and `on_tick` are injectable."""
     from sim.variants import build_variant
 
-    check_range("seconds", seconds, MIN_SECONDS - 1e-12, MAX_SECONDS, " s")
+    if isinstance(seconds, bool) or not isinstance(seconds, int | float) or \
+            not MIN_SECONDS <= seconds <= MAX_SECONDS:
+        raise ConfigError(f"seconds must be in [{MIN_SECONDS:g}, {MAX_SECONDS:g}] s, got "
+                          f"{seconds}")
     check_range("max_speed", max_speed, 0, 20.0, " rad/s")
     if clock not in CLOCKS:
         raise ConfigError(f"clock {clock!r}: choose wall or loop")

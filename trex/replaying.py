@@ -54,7 +54,8 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
            video: str | os.PathLike[str] | None = None,
            size: tuple[int, int] | str = (640, 360),
            trajectory: str | os.PathLike[str] | None = None,
-           model_file: str | os.PathLike[str] | None = None, gait: bool = True) -> ReplayReport:
+           model_file: str | os.PathLike[str] | None = None, gait: bool = True,
+           fall_rule: str = "height") -> ReplayReport:
     """Re-simulate `genome` through the evaluator evolution used (E matches bit for bit).
 
     `model` defaults to (and must equal) the genome's own; `model_file` replays on a
@@ -62,8 +63,11 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
     from the file, the band and weights from the genome's model); `steps` defaults to its
     evolution's episode; `video` (.mp4 or .gif) renders the episode offscreen at `size`;
     `trajectory` (.npz) writes every tick's state (`write_trajectory`); `gait` adds the
-    contact-based gait figures (sim/gait_metrics.py) under "gait".
+    contact-based gait figures (sim/gait_metrics.py) under "gait"; `fall_rule` is the
+    evaluator's ("height", the paper's reading, or "contact").
     """
+    if fall_rule not in ("height", "contact"):
+        raise ConfigError(f"fall_rule must be height or contact, got {fall_rule!r}")
     os.environ.setdefault("MUJOCO_GL", "egl")
     from sim import replay as sim_replay
     from sim.model_file import load_model_file
@@ -91,8 +95,10 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
                 raise ConfigError(f"steps {n}: a {parameter} records every tick; at most "
                                   f"{MAX_VIDEO_STEPS} (one hour)")
     record = gait or video is not None or trajectory is not None
-    result, rec = sim_replay.replay(built, g.vector, g.brain, n, record=record)
+    result, rec = sim_replay.replay(built, g.vector, g.brain, n, record=record,
+                                    fall_rule=fall_rule)
     values = sim_replay.report(result, n)
+    values["fall_rule"] = fall_rule
     frames = None
     extra: dict[str, Any] = {}
     if video is not None and rec is not None:

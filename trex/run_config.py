@@ -22,6 +22,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 IDENTITY = ("model", "scale", "optimizer", "population", "steps", "seed", "early_stop",
+            "fall_rule",
             "ga", "brain")
 
 
@@ -36,6 +37,7 @@ class RunConfig:
     seed: int = 0
     workers: int = 2
     early_stop: bool = False
+    fall_rule: str = "height"  # or "contact" (sim/evaluator.py EpisodeSpec)
     backend: str = "local"
     ga: dict = field(default_factory=lambda: asdict(GaConfig()))
     brain: dict = field(default_factory=lambda: brain_to_dict(BrainConfig()))
@@ -86,7 +88,8 @@ LIMITS = (("population", 4, 100_000), ("generations", 1, 1_000_000),
 def _field_types() -> dict[str, type]:
     return {"model": str, "scale": float, "optimizer": str, "population": int,
             "generations": int, "steps": int, "seed": int, "workers": int,
-            "early_stop": bool, "backend": str, "ga": dict, "brain": dict}
+            "early_stop": bool, "fall_rule": str, "backend": str, "ga": dict,
+            "brain": dict}
 
 
 def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
@@ -115,12 +118,21 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     for key, lo, hi in LIMITS:
         if not lo <= d[key] <= hi:
             raise ConfigError(f"{at}{key} must be between {lo} and {hi}, got {d[key]}")
-    if not (math.isfinite(d["scale"]) and 0.001 <= d["scale"] <= 10):
-        raise ConfigError(f"{at}scale must be in [0.001, 10], got {d['scale']}")
+    own = morphology(d["model"]).default_scale
+    if not (isinstance(d["scale"], int | float) and math.isclose(d["scale"], own)):
+        # The builder's physics timestep is set for each variant's own size: a tail-support
+        # model at 1:20 on 4 substeps diverges (measured), the rig variant is the 1:20 one.
+        raise ConfigError(f"{at}scale must be model {d['model']}'s own, {own:g}, got "
+                          f"{d['scale']} (the 1:20 rig is model rig)")
     if d["optimizer"] not in ("rex", "cmaes"):
         raise ConfigError(f"{at}optimizer must be rex or cmaes, got {d['optimizer']!r}")
+    if d["fall_rule"] not in ("height", "contact"):
+        raise ConfigError(f"{at}fall_rule must be height or contact, got {d['fall_rule']!r}")
     if d["backend"] not in ("local", "ray"):
         raise ConfigError(f"{at}backend must be local or ray, got {d['backend']!r}")
+    if "population" in raw.get("ga", {}):
+        raise ConfigError(f"{at}ga.population: the population is a top-level key "
+                          f"(population = N)")
     ga = {**asdict(GaConfig()), **raw.get("ga", {})}
     known_ga = set(asdict(GaConfig()))
     for key in ga:
@@ -140,6 +152,8 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
 
 def load_config(path: str | os.PathLike[str]) -> dict:
     """The settings a TOML file holds (a run folder's config.toml, or a user's own)."""
+    if not str(path):
+        raise FileFormatError("config '': give a TOML file name")
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)

@@ -55,14 +55,14 @@ def resolve_model(genome: str | None, model: str | None, model_file: str | None
     from sim.model_file import load_model_file
     from sim.variants import build_variant, morphology
 
-    if model and model_file:
+    if model is not None and model_file is not None:
         raise ConfigError("give model or model_file, not both")
-    g = read_genome(genome) if genome else None
-    name = model or (g.model if g else "tail")
-    if g is not None and model and model != g.model:
+    g = read_genome(genome) if genome is not None else None
+    name = model if model is not None else (g.model if g else "tail")
+    if g is not None and model is not None and model != g.model:
         raise ConfigError(f"{genome}: genome was evolved for model {g.model!r}, not {model!r}")
     scale = g.scale if g else morphology(name).default_scale
-    built = (load_model_file(model_file, morphology(name), scale) if model_file
+    built = (load_model_file(model_file, morphology(name), scale) if model_file is not None
              else build_variant(name, scale=scale))
     if g is not None:
         g.require_joints(built.joint_names)

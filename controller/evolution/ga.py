@@ -18,6 +18,8 @@ import numpy as np
 from controller.errors import ConfigError
 from controller.evolution.operators import boundary_mutation, rex_children, roulette_select
 
+MAX_REX_PARENTS = 1000  # REX draws (children × parents) weights: bounded memory
+
 
 @dataclass(frozen=True)
 class GaConfig:
@@ -32,6 +34,25 @@ class GaConfig:
     rank_scale: float = 0.2
 
     def __post_init__(self) -> None:
+        for name, kind in (("population", int), ("selection_rate", float),
+                           ("mutation_rate", float), ("mutation_per", str),
+                           ("rex_distribution", str), ("init_scale", float), ("roulette", str),
+                           ("rank_scale", float)):
+            v = getattr(self, name)
+            ok = (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                  if kind is float else isinstance(v, kind) and not isinstance(v, bool))
+            if not ok:
+                what = "number" if kind is float else kind.__name__
+                raise ConfigError(f"ga.{name} must be a {what}, got {v!r}")
+        if self.rex_parents is not None and (isinstance(self.rex_parents, bool) or not isinstance(
+                self.rex_parents, int) or not 2 <= self.rex_parents <= MAX_REX_PARENTS):
+            raise ConfigError(f"ga.rex_parents must be a whole number from 2 to "
+                              f"{MAX_REX_PARENTS} (or absent: n + 1), got {self.rex_parents!r}")
+        if not 0 < self.init_scale <= 1:
+            raise ConfigError(f"ga.init_scale must be in (0, 1] (a fraction of the gene "
+                              f"bound), got {self.init_scale}")
+        if not 0 < self.rank_scale <= 10:
+            raise ConfigError(f"ga.rank_scale must be in (0, 10], got {self.rank_scale}")
         if self.population < 4:
             raise ConfigError(f"population must be at least 4, got {self.population}")
         if not 0 < self.selection_rate < 1:

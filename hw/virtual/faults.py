@@ -17,6 +17,7 @@ Example: ``drop:0.05@2,overload=100@3,garbage:0.01``.
 
 from __future__ import annotations
 
+import math
 import random
 from dataclasses import dataclass
 
@@ -63,6 +64,10 @@ def parse_faults(spec: str) -> list[Fault]:
         except ValueError:
             raise ConfigError(f"faults: cannot read {part!r}; the form is "
                               f"KIND[=VALUE][:RATE][@ID+ID]") from None
+        counted = kind in ("garbage", *EVENT_FAULTS)  # bytes or packets
+        if counted and math.isfinite(value) and value != int(value):
+            raise ConfigError(f"faults: {part!r}: {kind} counts bytes or packets: a whole "
+                              f"number")
         top = MAX_VALUE.get(kind, MAX_EVENT_AFTER)
         if not 0.0 <= rate <= 1.0 or not 0 <= value <= top:
             raise ConfigError(f"faults: {part!r}: rate must be in [0, 1] and value in "

@@ -43,6 +43,22 @@ def run(args: argparse.Namespace, prompts=None) -> int:
     if len(given) > 1:
         raise ConfigError(f"give one of --check, --torque-report and --out, not "
                           f"{' and '.join(given)}")
+    if args.port == "":
+        raise ConfigError("--port '': give the serial port, e.g. /dev/ttyUSB0")
+    # Flags that mean something only to the guided procedure (or, --port, to --check).
+    procedure_only = [f for f, used in (("--write-eeprom", args.write_eeprom),
+                                        ("--ids", args.ids is not None),
+                                        ("--joints", args.joints != ",".join(DEFAULT_JOINTS)))
+                      if used]
+    if given and given[0] != "--out" and procedure_only:
+        raise ConfigError(f"{procedure_only[0]} belongs to the guided procedure (--port PORT "
+                          f"--out FILE), not to {given[0]}")
+    if args.check is not None and args.rig_scale is not None:
+        raise ConfigError("--rig-scale is the file's own with --check; it is for the guided "
+                          "procedure or --torque-report")
+    if args.torque_report is not None and args.port is not None:
+        raise ConfigError("--torque-report replays a genome; it talks to no servo (drop "
+                          "--port)")
     check_baud(args.baud)
     if args.torque_report is not None:
         report = torque_report(args.torque_report, args.rig_scale)

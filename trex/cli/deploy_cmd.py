@@ -7,7 +7,7 @@ import json
 import sys
 
 FLAGS = {"duration_s": "--duration", "max_speed": "--max-speed", "baud": "--baud",
-         "body": "--body"}
+         "body": "--body", "hold and dry_run": "--hold and --dry-run"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

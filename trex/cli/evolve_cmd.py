@@ -12,9 +12,9 @@ FLAGS = {"population": "--population", "generations": "--generations", "steps": 
          "optimizer": "--optimizer", "backend": "--backend", "selection_rate": "--selection-rate",
          "mutation_rate": "--mutation-rate",
          "seed": "--seed", "workers": "--workers", "out": "--out", "resume": "--resume",
-         "model": "--model"}
+         "model": "--model", "config": "--config", "fall_rule": "--fall-rule"}
 OVERRIDES = ("model", "population", "generations", "steps", "seed", "workers", "optimizer",
-             "early_stop", "backend")
+             "early_stop", "fall_rule", "backend")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -37,6 +37,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--optimizer", choices=("rex", "cmaes"))
     p.add_argument("--early-stop", action="store_true", default=None,
                    help="stop simulating fallen individuals (changes E; docs/evolution.md)")
+    p.add_argument("--fall-rule", choices=("height", "contact"),
+                   help="height: the torso centre below 60 %% of its band (the paper's reading, "
+                        "default); contact: also any ground contact of head, neck or torso "
+                        "(and of the tail, for models whose tail may not touch)")
     p.add_argument("--mutation-rate", type=float, help="boundary mutation rate, [0, 1]")
     p.add_argument("--selection-rate", type=float, help="elite fraction, (0, 1)")
     p.add_argument("--mutation-per", choices=("individual", "gene"))
@@ -49,24 +53,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def settings(args: argparse.Namespace) -> tuple[bool, dict]:
     """(quick?, the run's settings): preset or config file, then the flags over it."""
     from controller.errors import ConfigError
-    from trex.evolution import PRESETS, QUICK, load_config, merge_settings
+    from trex.evolution import PRESETS, QUICK, config_from_dict, load_config, merge_settings
     from trex.evolution import environment_workers as workers
 
     flags = {k: getattr(args, k) for k in OVERRIDES if getattr(args, k) is not None}
     ga = {k: getattr(args, k) for k in ("mutation_rate", "selection_rate", "mutation_per")
           if getattr(args, k) is not None}
-    if args.config and args.preset:
+    if args.config is not None and args.preset:
         raise ConfigError("give --config or --preset, not both")
     if args.out == "":
         raise ConfigError("--out '': give a folder name")
     base: dict
     folder_config = Path(args.out) / "config.toml" if args.out else None
-    if args.config:
+    if args.config is not None:
         base = load_config(args.config)
+        config_from_dict(base, args.config)  # a bad file is named, whatever the flags say
         quick = False
     elif args.resume and folder_config is not None and folder_config.is_file() \
             and not args.preset:
         base, quick = load_config(folder_config), False  # continue the run as it was
+        config_from_dict(base, str(folder_config))
     elif args.preset:
         base, quick = PRESETS[args.preset], args.preset == "quick"
     else:

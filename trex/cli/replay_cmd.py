@@ -21,6 +21,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="write every tick's time, qpos, qvel, ctrl, names and the MJCF")
     p.add_argument("--model-file", metavar="FILE.xml",
                    help="replay on this MJCF (as 'trex model --export' writes it)")
+    p.add_argument("--fall-rule", choices=("height", "contact"), default="height",
+                   help="what counts as a fall (see trex evolve --fall-rule)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run)
 
@@ -30,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
 
     size = parse_size(args.size)
     r = replay(args.genome, model=args.model, steps=args.steps, video=args.video, size=size,
-               trajectory=args.trajectory, model_file=args.model_file)
+               trajectory=args.trajectory, model_file=args.model_file,
+               fall_rule=args.fall_rule)
     out = r.to_dict()
     if args.json:
         print(json.dumps(out))
