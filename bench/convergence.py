@@ -13,6 +13,7 @@ is the same, at the chosen timestep and at half of it.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import time
@@ -72,7 +73,7 @@ def main() -> None:
                   f"(height/contact) {r['fell_height']}/{r['fell_contact']}, feet carry "
                   f"{100 * r['weight_on_feet']:.0f} %, {r['wall_s_per_simulated_s'] * 1e3:.1f} "
                   f"ms per simulated s")
-        for a, b in zip(runs, runs[1:], strict=False):
+        for a, b in itertools.pairwise(runs):
             print(f"  {a['substeps']} vs {b['substeps']} substeps: "
                   f"{'agree' if agree(a, b) else 'DIFFER'}")
     print(json.dumps(rows))
