@@ -65,3 +65,18 @@ def test_emulate_bad_input_is_one_line():
         r = subprocess.run([sys.executable, "-m", "trex.cli", "emulate", *argv],
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 2 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_list_items_prints_the_control_table_the_emulator_implements():
+    from hw.control_table import MODELS
+
+    r = subprocess.run([sys.executable, "-m", "trex.cli", "emulate", "--list-items",
+                        "--servo-model", "xm430", "--json"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    assert [x["name"] for x in rows] == sorted(MODELS["xm430"].items,
+                                               key=lambda n: MODELS["xm430"].items[n].address)
+    goal = next(x for x in rows if x["name"] == "goal_current")
+    assert goal == {"name": "goal_current", "address": 102, "size": 2, "access": "RW",
+                    "area": "RAM", "default": 0, "range": [-1193, 1193]}

@@ -74,6 +74,17 @@ class EmulationSpec:
             raise ConfigError(f"fault_seed must be 0 or more, got {self.fault_seed}")
 
 
+def control_table(servo_model: str = "xl430") -> list[dict]:
+    """The control table the virtual servos implement, in address order (to set beside the
+    e-Manual): name, address, size, access, area, default and range of every item."""
+    if servo_model not in MODELS:
+        raise ConfigError(f"servo_model {servo_model!r}: choose {' or '.join(SERVO_MODELS)}")
+    items = sorted(MODELS[servo_model].items.items(), key=lambda kv: kv[1].address)
+    return [{"name": name, "address": it.address, "size": it.size,
+             "access": "RW" if it.writable else "R", "area": "EEPROM" if it.eeprom else "RAM",
+             "default": it.default, "range": [it.low, it.high]} for name, it in items]
+
+
 def build_chain(spec: EmulationSpec) -> tuple[VirtualChain, Calibration | None]:
     """The chain a spec describes, and for a model the calibration that matches it."""
     spec.check()

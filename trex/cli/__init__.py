@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -58,6 +60,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"trex {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `trex … | head`: the reader left; stop quietly, as cat does
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except RecursionError:
         print(f"trex {args.command}: an input file is nested too deeply to read",
               file=sys.stderr)

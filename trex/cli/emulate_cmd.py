@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import gc
+import json
 import math
 import signal
 import sys
@@ -40,6 +41,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "3000000, 4000000 or 4500000")
     p.add_argument("--wire-accurate", action="store_true",
                    help="delay replies by the byte time at --baud plus Return Delay Time")
+    p.add_argument("--list-items", action="store_true",
+                   help="print the control table the emulator implements (address, size, "
+                        "access, area, default, range) and exit")
+    p.add_argument("--json", action="store_true", help="with --list-items: one JSON list")
     p.add_argument("--seconds", type=float,
                    help="stop after this long, (0, 1e7] (default: until Ctrl-C)")
     p.set_defaults(run=run)
@@ -47,8 +52,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hw.ids import parse_ids
-    from trex.emulation import Emulation, EmulationSpec
+    from trex.emulation import Emulation, EmulationSpec, control_table
 
+    if args.list_items:
+        rows = control_table(args.servo_model)
+        if args.json:
+            print(json.dumps(rows))
+        else:
+            print(f"{'address':>7} {'size':>4} {'access':<6} {'area':<6} {'default':>8}  "
+                  f"range{'':<20} item")
+            for r in rows:
+                lo, hi = r["range"]
+                print(f"{r['address']:>7} {r['size']:>4} {r['access']:<6} {r['area']:<6} "
+                      f"{r['default']:>8}  {f'{lo} … {hi}':<25} {r['name']}")
+        return 0
     if args.seconds is not None and not (math.isfinite(args.seconds)
                                          and 0 < args.seconds <= MAX_SECONDS):
         raise ConfigError(f"--seconds must be in (0, {MAX_SECONDS:g}], got {args.seconds}")
