@@ -260,3 +260,72 @@ def test_bad_fault_spec_is_one_clear_error():
         parse_faults("melt@1")
     with pytest.raises(ConfigError, match="KIND"):
         parse_faults("drop:often")
+
+
+# -- firmware behaviours from the e-Manual (issue 17, in part) ---------------------------
+def test_bus_watchdog_as_the_emanual_describes(bus_factory):
+    chain, port, ph = bus_factory(2)
+    a = ADDR
+    for i in (1, 2):
+        ph.write4ByteTxRx(port, i, a["profile_velocity"], 100)
+        ph.write1ByteTxRx(port, i, a["bus_watchdog"], 5)  # 100 ms
+    # Torque off: the watchdog does not watch.
+    t0 = chain.clock()
+    assert wait_until(lambda: chain.tick() - t0 > 0.3, 5)
+    assert ph.read1ByteTxRx(port, 1, a["bus_watchdog"])[0] == 5
+    ph.write1ByteTxRx(port, 1, a["torque_enable"], 1)
+    ph.write1ByteTxRx(port, 2, a["torque_enable"], 1)
+    # Packets to servo 2 alone keep servo 1's watchdog fed: every servo hears every packet.
+    end = time.monotonic() + 0.4
+    while time.monotonic() < end:
+        ph.ping(port, 2)
+    assert ph.read1ByteTxRx(port, 1, a["bus_watchdog"])[0] == 5
+    # Silence: it trips (−1), the servo holds with torque on, the profiles become 0 …
+    t0 = chain.clock()
+    assert wait_until(lambda: chain.tick() - t0 > 0.3, 5)
+    s1 = chain.servos[0]
+    assert s1.get("bus_watchdog") == 0xFF and s1.torque_on
+    assert s1.get("profile_velocity") == 0 and s1.get("profile_acceleration") == 0
+    # … and goals are refused until Bus Watchdog is set to 0.
+    _, err = ph.write4ByteTxRx(port, 1, a["goal_position"], 2100)
+    assert err & 0x7F == p.ERR_DATA_RANGE
+    ph.write1ByteTxRx(port, 1, a["bus_watchdog"], 0)
+    _, err = ph.write4ByteTxRx(port, 1, a["goal_position"], 2100)
+    assert err == 0
+
+
+def test_status_return_level_0_answers_ping_only_also_to_sync_read(bus_factory):
+    _chain, port, ph = bus_factory(2)
+    ph.write1ByteTxRx(port, 2, ADDR["status_return_level"], 0)
+    assert ph.ping(port, 2)[1] == sdk.COMM_SUCCESS
+    reader = sdk.GroupSyncRead(port, ph, ADDR["present_position"], 4)
+    reader.addParam(2)
+    assert reader.txRxPacket() != sdk.COMM_SUCCESS  # no status packet comes back
+    reader = sdk.GroupSyncRead(port, ph, ADDR["present_position"], 4)
+    reader.addParam(1)
+    assert reader.txRxPacket() == sdk.COMM_SUCCESS
+
+
+def test_realtime_tick_counts_milliseconds_and_restarts_on_reboot(bus_factory):
+    chain, port, ph = bus_factory(1)
+    first = ph.read2ByteTxRx(port, 1, ADDR["realtime_tick"])[0]
+    t0 = chain.clock()
+    assert wait_until(lambda: chain.tick() - t0 > 0.25, 5)
+    second = ph.read2ByteTxRx(port, 1, ADDR["realtime_tick"])[0]
+    assert 200 <= (second - first) % 32768 <= 2000
+    ph.reboot(port, 1)
+    assert ph.read2ByteTxRx(port, 1, ADDR["realtime_tick"])[0] < second
+
+
+def test_moving_status_reports_profile_and_in_position(bus_factory):
+    _chain, port, ph = bus_factory(1)
+    a = ADDR
+    assert ph.read1ByteTxRx(port, 1, a["moving_status"])[0] >> 4 == 0b00  # step
+    ph.write4ByteTxRx(port, 1, a["profile_velocity"], 50)
+    assert ph.read1ByteTxRx(port, 1, a["moving_status"])[0] >> 4 == 0b01  # rectangular
+    ph.write4ByteTxRx(port, 1, a["profile_acceleration"], 20)
+    assert ph.read1ByteTxRx(port, 1, a["moving_status"])[0] >> 4 == 0b11  # trapezoidal
+    ph.write1ByteTxRx(port, 1, a["torque_enable"], 1)
+    ph.write4ByteTxRx(port, 1, a["goal_position"], 2400)
+    assert ph.read1ByteTxRx(port, 1, a["moving_status"])[0] & 0x01 == 0  # on its way
+    assert wait_until(lambda: ph.read1ByteTxRx(port, 1, a["moving_status"])[0] & 0x01, 10)

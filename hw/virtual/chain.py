@@ -63,6 +63,7 @@ class VirtualChain:
             self.plant.advance(now)
             for s in self.servos:
                 s.check_watchdog(now)
+                s.set_clock(now)
                 s.refresh()
             return now
 
@@ -71,6 +72,10 @@ class VirtualChain:
         with self.lock:
             now = self.tick()  # every packet sees the servos as they are right now
             self.packets_handled += 1
+            # Every servo on the bus receives every instruction packet: each one feeds
+            # every Bus Watchdog (the e-Manual: "no instruction packet is received").
+            for s in self.servos:
+                s.last_contact = now
             return self._dispatch(packet, now)
 
     def crc_error(self, raw: bytes) -> list[Reply]:
@@ -213,8 +218,10 @@ class VirtualChain:
         out, t, segments = [], 0.0, []
         for dxl_id, address, length in reads:
             s = self.by_id(dxl_id)
-            if s is None or not self._contact([s], now):
-                break  # the chain stops answering at the first missing servo
+            if s is None or not self._contact([s], now) or not self._answers(s, 1):
+                # The chain stops answering at the first servo that does not (missing, or
+                # at Status Return Level 0, which answers Ping only).
+                break
             t += self._delay(s)
             err, data = s.read(address, length)
             if fast:

@@ -30,6 +30,9 @@ from hw.virtual.plant import ServoPlant
 
 GOALS = ("goal_position", "goal_velocity", "goal_pwm", "goal_current")
 WATCHDOG_TRIPPED = 0xFF
+# In-Position: the e-Manual says "smaller than a predefined value" without the value; we
+# take 10 pulses (0.9°), about the firmware's default Moving Threshold in position terms.
+IN_POSITION_TICKS = 10
 
 
 class VirtualServo:
@@ -39,6 +42,7 @@ class VirtualServo:
         self.mem = bytearray(model.table_size)
         self.registered: tuple[int, bytes] | None = None
         self.last_contact: float | None = None
+        self.booted: float | None = None  # on the chain's clock, set at its first tick
         self.temperature = 30.0
         self.voltage = 12.0
         plant.add(key, shaft_ticks)
@@ -119,19 +123,46 @@ class VirtualServo:
         self.set(self.model.load_item, round(sign * shaft.load * load_item.high))
         moving = abs(self.get("present_velocity")) > self.get("moving_threshold")
         self.set("moving", 1 if moving else 0)
+        self.set("moving_status", self._moving_status(moving))
         self.set("present_temperature", round(self.temperature))
         self.set("present_input_voltage", round(self.voltage * 10))
 
+    def _moving_status(self, moving: bool) -> int:
+        """Moving Status(123), e-Manual: bit 0 In-Position and bit 3 Following Error in the
+        position modes, bit 1 Profile Ongoing, bits 4–5 the velocity profile in use."""
+        velocity, acceleration = self.get("profile_velocity"), self.get("profile_acceleration")
+        profile = 0b00 if velocity == 0 else 0b01 if acceleration == 0 else 0b11
+        bits = profile << 4
+        if self.get("operating_mode") in (POSITION_MODE, EXTENDED_POSITION_MODE):
+            error = abs(self.get("goal_position") - self.get("present_position"))
+            if self.torque_on and error <= IN_POSITION_TICKS:
+                bits |= 0x01
+            if moving and self.torque_on:
+                bits |= 0x02
+        return bits
+
     def check_watchdog(self, now: float) -> None:
+        """The e-Manual's Bus Watchdog(98): it watches only while Torque Enable is 1; when
+        no instruction packet came for its interval, the servo stops where it is (torque
+        stays on), Profile Acceleration and Velocity become 0, Bus Watchdog reads −1, and
+        the goal items refuse writes until Bus Watchdog is set to 0."""
         limit = self.get("bus_watchdog")
-        if limit in (0, WATCHDOG_TRIPPED) or self.last_contact is None:
+        if limit in (0, WATCHDOG_TRIPPED) or self.last_contact is None or not self.torque_on:
             return
         if now - self.last_contact > limit * BUS_WATCHDOG_UNIT_S:
             self.set("bus_watchdog", WATCHDOG_TRIPPED)
-            if self.torque_on:  # stop where it is; torque stays on, as on the real servo
-                shaft = self.plant.read(self.key).position
-                self.plant.command(self.key, shaft)
-                self.set("goal_position", round(self.logical_from_shaft(shaft)))
+            shaft = self.plant.read(self.key).position
+            self.plant.command(self.key, shaft)
+            self.set("goal_position", round(self.logical_from_shaft(shaft)))
+            self.set("profile_acceleration", 0)
+            self.set("profile_velocity", 0)
+            self._configure_plant()
+
+    def set_clock(self, now: float) -> None:
+        """Realtime Tick(120): milliseconds since boot, back to 0 after 32,767."""
+        if self.booted is None:
+            self.booted = now
+        self.set("realtime_tick", int((now - self.booted) * 1000.0) % 32768)
 
     def trip(self, bit: int) -> None:
         """Raise a hardware error; a shutdown error cuts the torque."""
@@ -217,6 +248,7 @@ class VirtualServo:
         self._defaults(keep_id=self.dxl_id, ram_only=True)
         self.registered = None
         self.last_contact = None
+        self.booted = None  # Realtime Tick starts again from 0
 
     def factory_reset(self, option: int) -> int:
         if self.torque_on:
