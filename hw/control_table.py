@@ -7,6 +7,7 @@ calibration (which only need addresses, sizes and units).
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -45,6 +46,28 @@ class Item(NamedTuple):
     @property
     def signed(self) -> bool:
         return self.low < 0
+
+
+INDIRECT_SLOTS = 56
+INDIRECT_TARGETS = (64, 661)  # RAM only: EEPROM items cannot be mapped (e-Manual)
+
+
+def indirect_addresses(n: int) -> tuple[int, int]:
+    """(Indirect Address n's address, Indirect Data n's address), n = 1…56: slots 1–28 at
+    168/224, slots 29–56 at 578/634 (e-Manual, X-series control table)."""
+    if n <= 28:
+        return 168 + 2 * (n - 1), 224 + (n - 1)
+    return 578 + 2 * (n - 29), 634 + (n - 29)
+
+
+def _indirect_items() -> dict[str, Item]:
+    out: dict[str, Item] = {}
+    for n in range(1, INDIRECT_SLOTS + 1):
+        address, data = indirect_addresses(n)
+        # Each slot's address starts out pointing at its own data byte.
+        out[f"indirect_address_{n}"] = Item(address, 2, False, True, *INDIRECT_TARGETS, data)
+        out[f"indirect_data_{n}"] = Item(data, 1, False, True, 0, 255, 0)
+    return out
 
 
 def _items(**over: tuple) -> dict[str, Item]:
@@ -98,6 +121,10 @@ def _items(**over: tuple) -> dict[str, Item]:
         "position_trajectory": Item(140, 4, False, False, -(2**31), 2**31 - 1, 0),
         "present_input_voltage": Item(144, 2, False, False, 0, 1000, 120),
         "present_temperature": Item(146, 1, False, False, 0, 255, 30),
+        # Stored only, so far (docs/hardware.md): the firmware's boot options and backup.
+        "startup_configuration": Item(60, 1, True, True, 0, 3, 0),
+        "backup_ready": Item(147, 1, False, False, 0, 1, 0),
+        **_indirect_items(),
     }
     for name, fields in over.items():
         base[name] = Item(*fields)
@@ -118,10 +145,24 @@ class ServoModel:
     load_unit: float  # N·m per unit of the load item at stall scale
     mass_kg: float
     by_address: dict[int, tuple[str, Item]] = field(init=False, repr=False, compare=False)
+    # items in address order, and their start addresses, for a bisect to the ones a
+    # write touches (the table has 160-odd items; a Sync Write touches one)
+    ordered: tuple[tuple[str, Item], ...] = field(init=False, repr=False, compare=False)
+    starts: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "by_address",
                            {it.address: (n, it) for n, it in self.items.items()})
+        ordered = tuple(sorted(self.items.items(), key=lambda kv: kv[1].address))
+        object.__setattr__(self, "ordered", ordered)
+        object.__setattr__(self, "starts", tuple(it.address for _, it in ordered))
+
+    def items_in(self, address: int, length: int) -> list[tuple[str, Item]]:
+        """The items that overlap [address, address + length)."""
+        first = max(0, bisect.bisect_right(self.starts, address) - 1)
+        last = bisect.bisect_left(self.starts, address + length)
+        return [(n, it) for n, it in self.ordered[first:last]
+                if it.address + it.size > address]
 
     @property
     def table_size(self) -> int:

@@ -329,3 +329,25 @@ def test_moving_status_reports_profile_and_in_position(bus_factory):
     ph.write4ByteTxRx(port, 1, a["goal_position"], 2400)
     assert ph.read1ByteTxRx(port, 1, a["moving_status"])[0] & 0x01 == 0  # on its way
     assert wait_until(lambda: ph.read1ByteTxRx(port, 1, a["moving_status"])[0] & 0x01, 10)
+
+
+def test_indirect_addresses_as_in_the_emanual_examples(bus_factory):
+    """e-Manual: LED(65) on Indirect Data 1(224); Goal Position(116) on Indirect Data 2–5;
+    Present Position(132) read back through slots 29–32 (578/634)."""
+    chain, port, ph = bus_factory(1)
+    s = chain.servos[0]
+    assert ph.read2ByteTxRx(port, 1, 168)[0] == 224  # slot 1 starts on its own data byte
+    assert ph.write2ByteTxRx(port, 1, 168, 65)[1] == 0
+    assert ph.write1ByteTxRx(port, 1, 224, 1)[1] == 0
+    assert s.get("led") == 1
+    for k in range(4):
+        assert ph.write2ByteTxRx(port, 1, 170 + 2 * k, 116 + k)[1] == 0
+    ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)
+    assert ph.write4ByteTxRx(port, 1, 225, 1024)[1] == 0
+    assert s.get("goal_position") == 1024
+    for k in range(4):
+        ph.write2ByteTxRx(port, 1, 578 + 2 * k, 132 + k)
+    assert ph.read4ByteTxRx(port, 1, 634)[0] == s.get("present_position")
+    # The mapped item's rules hold: Present Position is read-only, EEPROM cannot be mapped.
+    assert ph.write4ByteTxRx(port, 1, 634, 5)[1] & 0x7F == p.ERR_ACCESS
+    assert ph.write2ByteTxRx(port, 1, 178, 11)[1] & 0x7F == p.ERR_DATA_RANGE

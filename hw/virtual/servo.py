@@ -21,14 +21,18 @@ from hw.control_table import (
     BUS_WATCHDOG_UNIT_S,
     CENTER_TICK,
     EXTENDED_POSITION_MODE,
+    INDIRECT_SLOTS,
     POSITION_MODE,
     TICKS_PER_TURN,
     VELOCITY_UNIT_RPM,
     ServoModel,
+    indirect_addresses,
 )
 from hw.virtual.plant import ServoPlant
 
 GOALS = ("goal_position", "goal_velocity", "goal_pwm", "goal_current")
+# Indirect Data address -> its slot number (hw/control_table.py indirect_addresses)
+INDIRECT_DATA = {indirect_addresses(n)[1]: n for n in range(1, INDIRECT_SLOTS + 1)}
 WATCHDOG_TRIPPED = 0xFF
 # In-Position: the e-Manual says "smaller than a predefined value" without the value; we
 # take 10 pulses (0.9°), about the firmware's default Moving Threshold in position terms.
@@ -172,20 +176,35 @@ class VirtualServo:
             self.plant.command(self.key, None)
 
     # -- instructions -------------------------------------------------------------------
+    def _target(self, address: int) -> int | None:
+        """The address an Indirect Data byte stands for (None: not indirect data)."""
+        slot = INDIRECT_DATA.get(address)
+        return None if slot is None else self.get(f"indirect_address_{slot}")
+
     def read(self, address: int, length: int) -> tuple[int, bytes]:
         if length < 1 or address < 0 or address + length > len(self.mem):
             return self.status_error(p.ERR_DATA_RANGE), b""
-        return self.status_error(), bytes(self.mem[address:address + length])
+        out = bytearray(self.mem[address:address + length])
+        for i in range(length):
+            target = self._target(address + i)
+            if target is not None:  # Indirect Data reads the byte it is mapped to
+                out[i] = self.mem[target] if target not in INDIRECT_DATA else 0
+        return self.status_error(), bytes(out)
 
     def write(self, address: int, data: bytes) -> int:
-        """Apply a write atomically; returns the status error byte."""
+        """Apply a write atomically; returns the status error byte.
+
+        Bytes written to Indirect Data go to the addresses they are mapped to, under the
+        rules of the items there (the e-Manual: the data "inherits all the features and
+        properties" of its item), one contiguous run of target addresses at a time.
+        """
         if not data or address < 0 or address + len(data) > len(self.mem):
             return self.status_error(p.ERR_DATA_RANGE)
+        if any(a in INDIRECT_DATA for a in range(address, address + len(data))):
+            return self._write_indirect(address, data)
         touched = []
-        for name, it in self.model.items.items():
+        for name, it in self.model.items_in(address, len(data)):
             lo, hi = it.address, it.address + it.size
-            if hi <= address or lo >= address + len(data):
-                continue
             if lo < address or hi > address + len(data):
                 return self.status_error(p.ERR_DATA_LENGTH)
             value = int.from_bytes(data[lo - address:hi - address], "little", signed=it.signed)
@@ -198,6 +217,23 @@ class VirtualServo:
             changes[name] = value
         for name, value in changes.items():
             self._apply(name, value)
+        return self.status_error()
+
+    def _write_indirect(self, address: int, data: bytes) -> int:
+        runs: list[tuple[int, bytearray]] = []
+        for i, byte in enumerate(data):
+            target = self._target(address + i)
+            real = address + i if target is None else target
+            if target is not None and target in INDIRECT_DATA:
+                return self.status_error(p.ERR_ACCESS)  # a slot mapped onto indirect data
+            if runs and runs[-1][0] + len(runs[-1][1]) == real:
+                runs[-1][1].append(byte)
+            else:
+                runs.append((real, bytearray([byte])))
+        for start, chunk in runs:
+            error = self.write(start, bytes(chunk))
+            if error & 0x7F:
+                return error
         return self.status_error()
 
     def _check(self, name: str, it, value: int, touched) -> int:
