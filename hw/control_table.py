@@ -79,7 +79,7 @@ def _items(**over: tuple) -> dict[str, Item]:
         "baud_rate": Item(8, 1, True, True, 0, 7, 1),
         "return_delay_time": Item(9, 1, True, True, 0, 254, 250),
         "drive_mode": Item(10, 1, True, True, 0, 13, 0),
-        "operating_mode": Item(11, 1, True, True, 1, 16, 3),
+        "operating_mode": Item(11, 1, True, True, 0, 16, 3),  # the model says which
         "secondary_id": Item(12, 1, True, True, 0, 255, 255),
         "protocol_type": Item(13, 1, True, True, 1, 2, 2),
         "homing_offset": Item(20, 4, True, True, -1_044_479, 1_044_479, 0),

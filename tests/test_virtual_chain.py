@@ -172,8 +172,11 @@ def test_homing_offset_drive_mode_and_position_limits(bus_factory):
     ph.write4ByteTxRx(port, 1, ADDR["max_position_limit"], 2500)
     ph.write4ByteTxRx(port, 1, ADDR["min_position_limit"], 1500)
     ph.write1ByteTxRx(port, 1, ADDR["torque_enable"], 1)
-    ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3500)
-    assert ph.read4ByteTxRx(port, 1, ADDR["goal_position"])[0] == 2500  # clamped
+    # Beyond the limits is a Data Range Error (the e-Manual's range for the item) …
+    assert ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3500)[1] & 0x7F == \
+        p.ERR_DATA_RANGE
+    assert ph.read4ByteTxRx(port, 1, ADDR["goal_position"])[0] != 3500
+    ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 2500)  # … the limit itself is fine
     assert wait_until(lambda: ph.read4ByteTxRx(port, 1, ADDR["present_position"])[0] == 2500)
     shaft = chain.servos[0].plant.read(0).position  # reverse mode: the shaft went the other way
     assert shaft == pytest.approx(4096 - 2500, abs=1)
@@ -351,3 +354,19 @@ def test_indirect_addresses_as_in_the_emanual_examples(bus_factory):
     # The mapped item's rules hold: Present Position is read-only, EEPROM cannot be mapped.
     assert ph.write4ByteTxRx(port, 1, 634, 5)[1] & 0x7F == p.ERR_ACCESS
     assert ph.write2ByteTxRx(port, 1, 178, 11)[1] & 0x7F == p.ERR_DATA_RANGE
+
+
+def test_command_rules_pwm_and_current_limits_and_an_operating_mode_change(bus_factory):
+    chain, port, ph = bus_factory(1, model=XM430_W350)
+    s, a = chain.servos[0], {n: it.address for n, it in XM430_W350.items.items()}
+    assert s.get("goal_pwm") == s.get("pwm_limit") == 885
+    ph.write2ByteTxRx(port, 1, a["pwm_limit"], 500)
+    assert ph.write2ByteTxRx(port, 1, a["goal_pwm"], 600)[1] & 0x7F == p.ERR_DATA_RANGE
+    ph.write2ByteTxRx(port, 1, a["current_limit"], 300)
+    assert ph.write2ByteTxRx(port, 1, a["goal_current"], 400)[1] & 0x7F == p.ERR_DATA_RANGE
+    assert ph.write2ByteTxRx(port, 1, a["goal_current"], 300)[1] == 0
+    ph.write2ByteTxRx(port, 1, a["position_p_gain"], 1234)
+    ph.write4ByteTxRx(port, 1, a["profile_velocity"], 77)
+    assert ph.write1ByteTxRx(port, 1, a["operating_mode"], 0)[1] == 0  # XM: current control
+    assert s.get("position_p_gain") == 800 and s.get("profile_velocity") == 0
+    assert s.get("goal_pwm") == 500  # Goal PWM goes back to PWM Limit

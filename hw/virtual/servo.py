@@ -79,6 +79,7 @@ class VirtualServo:
                 continue
             self.set(name, it.default)
         self.set("model_number", self.model.model_number)
+        self.set("goal_pwm", self.get("pwm_limit"))  # the output limiter starts wide open
         if keep_id is not None:
             self.set("id", keep_id)
         if keep_baud is not None:
@@ -236,6 +237,19 @@ class VirtualServo:
                 return error
         return self.status_error()
 
+    def _mode_changed(self) -> None:
+        """The e-Manual: a new Operating Mode resets the velocity PI, position PID and
+        feed-forward gains (to the model's defaults), Profile Velocity and Acceleration to
+        0, and Goal PWM to PWM Limit."""
+        for item in ("velocity_i_gain", "velocity_p_gain", "position_d_gain",
+                     "position_i_gain", "position_p_gain", "feedforward_2nd_gain",
+                     "feedforward_1st_gain"):
+            self.set(item, self.model.items[item].default)
+        self.set("profile_velocity", 0)
+        self.set("profile_acceleration", 0)
+        self.set("goal_pwm", self.get("pwm_limit"))
+        self._configure_plant()
+
     def _check(self, name: str, it, value: int, touched) -> int:
         if not it.writable:
             return p.ERR_ACCESS
@@ -249,6 +263,14 @@ class VirtualServo:
             return p.ERR_DATA_RANGE
         if name == "goal_velocity" and abs(value) > self.get("velocity_limit"):
             return p.ERR_DATA_RANGE
+        # The e-Manual gives these limits as the items' ranges: beyond them, Data Range.
+        if name == "goal_pwm" and abs(value) > self.get("pwm_limit"):
+            return p.ERR_DATA_RANGE
+        if name == "goal_current" and abs(value) > self.get("current_limit"):
+            return p.ERR_DATA_RANGE
+        if name == "goal_position" and self.get("operating_mode") == POSITION_MODE and not (
+                self.get("min_position_limit") <= value <= self.get("max_position_limit")):
+            return p.ERR_DATA_RANGE
         if name == "torque_enable" and value == 1 and self.get("hardware_error_status"):
             return p.ERR_RESULT_FAIL
         if name == "min_position_limit":
@@ -259,11 +281,10 @@ class VirtualServo:
         return 0
 
     def _apply(self, name: str, value: int) -> None:
+        if name == "operating_mode" and value != self.get("operating_mode"):
+            self._mode_changed()
         if name == "goal_position":
             mode = self.get("operating_mode")
-            if mode == POSITION_MODE:
-                value = max(self.get("min_position_limit"),
-                            min(self.get("max_position_limit"), value))
             self.set(name, value)
             if self.torque_on and mode in (POSITION_MODE, EXTENDED_POSITION_MODE):
                 self.plant.command(self.key, self.shaft_from_logical(value))
