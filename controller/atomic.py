@@ -24,7 +24,8 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     target = Path(path)
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
-        raise TrexError(f"cannot write {target}: folder {directory} does not exist")
+        what = "is a file, not a folder" if directory.exists() else "does not exist"
+        raise TrexError(f"cannot write {target}: {directory} {what}")
     try:
         fd, tmp = tempfile.mkstemp(
             prefix=f".{target.name}.", suffix=suffix or target.suffix, dir=directory
@@ -67,7 +68,8 @@ def check_writable(path: str | os.PathLike[str], parameter: str = "path",
         raise TrexError(f"{parameter} {target}: is a folder; give a file name")
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
-        raise TrexError(f"{parameter} {target}: folder {directory} does not exist")
+        what = "is a file, not a folder" if directory.exists() else "does not exist"
+        raise TrexError(f"{parameter} {target}: {directory} {what}")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=directory)
     except OSError as e:

@@ -213,15 +213,10 @@ class DynamixelJoints:
         hold = hold and not self.options.dry_run
         on, unknown = [], []
         for dxl_id in self.ids:
-            m = self.models[dxl_id]
-            try:
-                if not hold:
-                    self.bus.write(dxl_id, m, "torque_enable", 0)
-                state = self.bus.read(dxl_id, m, "torque_enable")
-            except BusError:
+            state = self._settle_torque(dxl_id, hold)
+            if state is None:
                 unknown.append(dxl_id)
-                continue
-            if state:
+            elif state:
                 on.append(dxl_id)
         self.unreachable = unknown
         self._torque = False
@@ -244,6 +239,25 @@ class DynamixelJoints:
         if hold and len(on) != len(self.ids):
             raise SafeStop(f"asked to hold, but servo(s) "
                            f"{[i for i in self.ids if i not in on]} are not holding")
+
+    def _settle_torque(self, dxl_id: int, hold: bool, attempts: int = 3) -> int | None:
+        """Torque off (unless holding) and read it back, until the reading is what was
+        asked; a late reply from an earlier packet can stand in for one reading, so one
+        contrary reading is not yet a verdict. None: the servo never answered."""
+        m, want = self.models[dxl_id], 1 if hold else 0
+        state = None
+        for _ in range(attempts):
+            try:
+                if not hold:
+                    self.bus.write(dxl_id, m, "torque_enable", 0)
+                state = self.bus.read(dxl_id, m, "torque_enable")
+            except PortLost:
+                return None  # nothing on this port answers any more
+            except BusError:
+                continue
+            if state == want:
+                return state
+        return state
 
     # -- helpers --------------------------------------------------------------------------
     def _name(self, dxl_id: int | None) -> str:

@@ -370,3 +370,31 @@ def test_command_rules_pwm_and_current_limits_and_an_operating_mode_change(bus_f
     assert ph.write1ByteTxRx(port, 1, a["operating_mode"], 0)[1] == 0  # XM: current control
     assert s.get("position_p_gain") == 800 and s.get("profile_velocity") == 0
     assert s.get("goal_pwm") == 500  # Goal PWM goes back to PWM Limit
+
+
+def test_clear_action_factory_reset_and_undefined_addresses(bus_factory):
+    chain, port, ph = bus_factory(2)
+    a, s = ADDR, chain.servos[0]
+    # Clear (0x01 + its key): multi-turn Present Position back within one turn, stopped only.
+    ph.write1ByteTxRx(port, 1, a["operating_mode"], 4)  # extended position
+    ph.write1ByteTxRx(port, 1, a["torque_enable"], 1)
+    ph.write4ByteTxRx(port, 1, a["goal_position"], 9829)
+    assert wait_until(lambda: ph.read4ByteTxRx(port, 1, a["present_position"])[0] == 9829, 30)
+    assert wait_until(lambda: not ph.read1ByteTxRx(port, 1, a["moving"])[0], 10)
+    assert ph.clearMultiTurn(port, 1)[1] == 0
+    assert ph.read4ByteTxRx(port, 1, a["present_position"])[0] == 9829 % 4096
+    # Action with nothing registered is an Instruction Error (e-Manual, Protocol 2.0).
+    (reply,) = chain.handle(p.Packet(1, p.ACTION, b""))  # the SDK's action() drops ERR
+    assert reply.data[8] & 0x7F == p.ERR_INSTRUCTION
+    # Writing an address no item holds is an Access Error.
+    assert ph.write1ByteTxRx(port, 1, 15, 1)[1] & 0x7F == p.ERR_ACCESS
+    # A broadcast Factory Reset 0xFF is ignored; 0x02 by broadcast resets every servo.
+    ph.write1ByteTxRx(port, 1, a["torque_enable"], 0)
+    for i in (1, 2):
+        ph.write1ByteTxRx(port, i, a["return_delay_time"], 7)
+    ph.factoryReset(port, sdk.BROADCAST_ID, 0xFF)  # a broadcast gets no reply: ping after it
+    ph.ping(port, 1)
+    assert all(t.get("return_delay_time") == 7 for t in chain.servos)
+    ph.factoryReset(port, sdk.BROADCAST_ID, 0x02)
+    assert wait_until(lambda: all(t.get("return_delay_time") == 250 for t in chain.servos))
+    assert [t.dxl_id for t in chain.servos] == [1, 2] and s.get("operating_mode") == 3

@@ -166,13 +166,16 @@ class VirtualChain:
                 return []
             return self._status(s, err if err else s.status_error(), b"", self._delay(s))
         if ins == p.ACTION:
+            err = 0
             for t in servos:
                 if t.registered is not None:
                     t.write(*t.registered)
                     t.registered = None
                     t.set("registered_instruction", 0)
+                elif t is s:
+                    err = p.ERR_INSTRUCTION  # the e-Manual: Action without Reg Write
             return [] if broadcast or not self._answers(s, 2) else \
-                self._status(s, s.status_error(), b"", self._delay(s))
+                self._status(s, s.status_error(err), b"", self._delay(s))
         if ins == p.REBOOT:
             reply = [] if broadcast or not self._answers(s, 2) else \
                 self._status(s, 0, b"", self._delay(s))
@@ -181,11 +184,17 @@ class VirtualChain:
             return reply
         if ins == p.FACTORY_RESET:
             option = prm[0] if prm else 0xFF
+            if broadcast:  # every servo but for 0xFF, which firmware ≥ 42 ignores by broadcast
+                if option != 0xFF:
+                    for t in servos:
+                        t.factory_reset(option)
+                return []
             err = s.factory_reset(option)
-            return [] if broadcast or not self._answers(s, 2) else \
-                self._status(s, err, b"", self._delay(s))
+            return [] if not self._answers(s, 2) else self._status(s, err, b"", self._delay(s))
         if ins == p.CLEAR:
-            return [] if broadcast else self._status(s, s.status_error(), b"", self._delay(s))
+            errors = [t.clear(prm) for t in servos]
+            return [] if broadcast or not self._answers(s, 2) else \
+                self._status(s, errors[0], b"", self._delay(s))
         return [] if broadcast else self._status(s, s.status_error(p.ERR_INSTRUCTION), b"",
                                                  self._delay(s))
 

@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+import math
+
 from hw import protocol as p
 from hw.control_table import (
     BUS_WATCHDOG_UNIT_S,
@@ -31,6 +33,7 @@ from hw.control_table import (
 from hw.virtual.plant import ServoPlant
 
 GOALS = ("goal_position", "goal_velocity", "goal_pwm", "goal_current")
+CLEAR_MULTI_TURN = bytes([0x01, 0x44, 0x58, 0x4C, 0x22])  # option 1 and its fixed key
 # Indirect Data address -> its slot number (hw/control_table.py indirect_addresses)
 INDIRECT_DATA = {indirect_addresses(n)[1]: n for n in range(1, INDIRECT_SLOTS + 1)}
 WATCHDOG_TRIPPED = 0xFF
@@ -47,6 +50,7 @@ class VirtualServo:
         self.registered: tuple[int, bytes] | None = None
         self.last_contact: float | None = None
         self.booted: float | None = None  # on the chain's clock, set at its first tick
+        self.turn_offset = 0  # whole turns a Clear took off the multi-turn count, in ticks
         self.temperature = 30.0
         self.voltage = 12.0
         plant.add(key, shaft_ticks)
@@ -98,10 +102,10 @@ class VirtualServo:
 
     def logical_from_shaft(self, shaft: float) -> float:
         s = (TICKS_PER_TURN - shaft) if self._reverse() else shaft
-        return s + self.get("homing_offset")
+        return s - self.turn_offset + self.get("homing_offset")
 
     def shaft_from_logical(self, logical: float) -> float:
-        s = logical - self.get("homing_offset")
+        s = logical - self.get("homing_offset") + self.turn_offset
         return (TICKS_PER_TURN - s) if self._reverse() else s
 
     def _configure_plant(self) -> None:
@@ -204,6 +208,10 @@ class VirtualServo:
         if any(a in INDIRECT_DATA for a in range(address, address + len(data))):
             return self._write_indirect(address, data)
         touched = []
+        covered = sum(min(it.address + it.size, address + len(data)) - max(it.address, address)
+                      for _, it in self.model.items_in(address, len(data)))
+        if covered != len(data):  # the e-Manual: writing an address not defined
+            return self.status_error(p.ERR_ACCESS)
         for name, it in self.model.items_in(address, len(data)):
             lo, hi = it.address, it.address + it.size
             if lo < address or hi > address + len(data):
@@ -283,6 +291,8 @@ class VirtualServo:
     def _apply(self, name: str, value: int) -> None:
         if name == "operating_mode" and value != self.get("operating_mode"):
             self._mode_changed()
+            if value == EXTENDED_POSITION_MODE:
+                self._rebase_turns()
         if name == "goal_position":
             mode = self.get("operating_mode")
             self.set(name, value)
@@ -303,9 +313,30 @@ class VirtualServo:
     def reboot(self) -> None:
         """RAM back to defaults (torque off, errors cleared); EEPROM kept."""
         self._defaults(keep_id=self.dxl_id, ram_only=True)
+        self._rebase_turns()
         self.registered = None
         self.last_contact = None
         self.booted = None  # Realtime Tick starts again from 0
+
+    def clear(self, params: bytes) -> int:
+        """Clear 0x01 (the e-Manual): Present Position back within one turn, only while
+        the servo stands still (else Result Fail); other options are reserved."""
+        if bytes(params) != CLEAR_MULTI_TURN:
+            return self.status_error(p.ERR_DATA_RANGE)
+        if self.get("moving"):
+            return self.status_error(p.ERR_RESULT_FAIL)
+        self._rebase_turns()
+        return self.status_error()
+
+    def _rebase_turns(self) -> None:
+        """Present Position back to the absolute position within one turn (Clear, a
+        reboot, entering Extended Position Control Mode: the e-Manual's Goal Position)."""
+        raw = self.logical_from_shaft(self.plant.read(self.key).position) - \
+            self.get("homing_offset")
+        turns = math.floor(raw / TICKS_PER_TURN)
+        self.turn_offset += turns * TICKS_PER_TURN
+        self.set("goal_position", self.get("goal_position") - turns * TICKS_PER_TURN)
+        self.refresh()
 
     def factory_reset(self, option: int) -> int:
         if self.torque_on:

@@ -53,6 +53,8 @@ def run(args: argparse.Namespace, prompts=None) -> int:
     if given and given[0] != "--out" and procedure_only:
         raise ConfigError(f"{procedure_only[0]} belongs to the guided procedure (--port PORT "
                           f"--out FILE), not to {given[0]}")
+    if args.port is None and args.baud != 1_000_000:
+        raise ConfigError("--baud is the servo bus's speed: it needs --port")
     if args.check is not None and args.rig_scale is not None:
         raise ConfigError("--rig-scale is the file's own with --check; it is for the guided "
                           "procedure or --torque-report")
