@@ -21,7 +21,8 @@ def start(*argv: str) -> tuple[subprocess.Popen, str]:
 
 
 def test_emulate_serves_until_interrupted():
-    proc, path = start("--servos", "3", "--servo-model", "xm430", "--ids", "4,5,6")
+    proc, path = start("--servos", "3", "--servo-model", "xm430", "--ids", "4,5,6", "--baud",
+                       "1000000")
     try:
         port = sdk.PortHandler(path)
         assert port.openPort() and port.setBaudRate(1_000_000)
@@ -80,3 +81,39 @@ def test_list_items_prints_the_control_table_the_emulator_implements():
     goal = next(x for x in rows if x["name"] == "goal_current")
     assert goal == {"name": "goal_current", "address": 102, "size": 2, "access": "RW",
                     "area": "RAM", "default": 0, "range": [-1193, 1193]}
+
+
+def test_servos_answer_only_at_their_baud_factory_57600_by_default():
+    """As on a bench: loose servos ship at 57600; a host at 1 Mbps hears nothing until it
+    matches them; writing Baud Rate moves the servo to the new speed at once."""
+    proc, path = start("--servos", "1")
+    try:
+        port = sdk.PortHandler(path)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        ph = sdk.PacketHandler(2.0)
+        assert ph.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
+        port.setBaudRate(57_600)
+        assert ph.ping(port, 1) == (1060, sdk.COMM_SUCCESS, 0)
+        assert ph.write1ByteTxRx(port, 1, 8, 3) == (sdk.COMM_SUCCESS, 0)  # Baud Rate → 1 Mbps
+        assert ph.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
+        port.setBaudRate(1_000_000)
+        assert ph.ping(port, 1)[1] == sdk.COMM_SUCCESS
+        port.closePort()
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=30)
+
+
+def test_deploy_at_the_wrong_baud_says_so_before_any_torque(tmp_path):
+    cal = tmp_path / "rig.json"
+    proc, path = start("--model", "tail", "--baud", "57600", "--write-calibration", str(cal))
+    try:
+        r = subprocess.run([sys.executable, "-m", "trex.cli", "deploy", "--port", path,
+                            "--genome", "results/tail/best.npz", "--calibration", str(cal),
+                            "--duration", "1"], capture_output=True, text=True, timeout=120)
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=30)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "at 1000000 baud (0 of 6 answered)" in r.stderr
+    assert "wrong baud rate (X-series ship at 57600" in r.stderr

@@ -38,10 +38,10 @@ class RecordingChain(VirtualChain):
         super().__init__(*args, **kwargs)
         self.writes: list[tuple[int, int, int]] = []
 
-    def handle(self, packet):
+    def handle(self, packet, baud=None):
         if packet.instruction == p.WRITE and len(packet.params) >= 3:
             self.writes.append((packet.dxl_id, p.u16(packet.params), packet.params[2]))
-        return super().handle(packet)
+        return super().handle(packet, baud)
 
 
 def rig_chain(tmp_path: Path, faults: str = "", chain_type=VirtualChain):

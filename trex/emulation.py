@@ -28,6 +28,8 @@ from trex.models import calibration_for_model
 from trex.twin import TwinPlant, attach_twin
 
 SERVO_MODELS = tuple(MODELS)
+FACTORY_BAUD = 57_600  # X-series as shipped: Baud Rate 1 (e-Manual)
+RIG_BAUD = 1_000_000  # trex deploy's default: a 60 Hz loop needs it
 PLANTS = ("servo", "twin")
 
 
@@ -42,8 +44,16 @@ class EmulationSpec:
     plant: str = "servo"  # what moves the shafts: "servo" or the rig "twin"
     faults: str = ""  # e.g. "drop:0.05@2,overload=100@3" (hw/virtual/faults.py)
     fault_seed: int = 0
-    baud: int = 1_000_000  # the servos' configured Baud Rate
+    # The servos' Baud Rate; None: a rig for a model is configured for trex deploy's 1 Mbps,
+    # loose servos (servos, ids) come at the e-Manual's factory 57600.
+    baud: int | None = None
     wire_accurate: bool = False  # delay replies by the byte time plus Return Delay Time
+
+    @property
+    def bus_baud(self) -> int:
+        if self.baud is not None:
+            return self.baud
+        return RIG_BAUD if self.model is not None else FACTORY_BAUD
 
     def check(self) -> None:
         if self.servo_model not in MODELS:
@@ -53,7 +63,7 @@ class EmulationSpec:
             raise ConfigError(f"plant {self.plant!r}: choose servo or twin")
         if self.plant == "twin" and self.model != "rig":
             raise ConfigError("plant twin needs model rig (the twin to run)")
-        check_baud(self.baud)
+        check_baud(self.bus_baud)
         chosen = sum(x is not None for x in (self.servos, self.ids, self.model))
         if chosen == 0:
             raise ConfigError("say which servos: servos N, ids 1,2,… or model NAME")
@@ -89,7 +99,7 @@ def build_chain(spec: EmulationSpec) -> tuple[VirtualChain, Calibration | None]:
     """The chain a spec describes, and for a model the calibration that matches it."""
     spec.check()
     faults = FaultInjector(parse_faults(spec.faults), seed=spec.fault_seed)
-    baud_value = {v: k for k, v in BAUD_RATES.items()}[spec.baud]
+    baud_value = {v: k for k, v in BAUD_RATES.items()}[spec.bus_baud]
     calib = None
     if spec.model is not None:
         calib = calibration_for_model(spec.model, spec.servo_model)
@@ -130,7 +140,8 @@ class Emulation:
         self._asked_path = calibration_path
         self._tmp: str | None = None
         self.calibration_path: str | None = None
-        self.bus = VirtualBus(self.chain, wire_accurate=spec.wire_accurate)
+        # As on a real bus, a servo answers only at its own Baud Rate.
+        self.bus = VirtualBus(self.chain, wire_accurate=spec.wire_accurate, check_baud=True)
         self.body: BodyStream | None = None
 
     @property
@@ -176,7 +187,7 @@ class Emulation:
 def emulate(model: str | None = None, servos: int | None = None,
             ids: tuple[int, ...] | list[int] | None = None, servo_model: str = "xl430",
             plant: str = "servo", faults: str = "", fault_seed: int = 0,
-            baud: int = 1_000_000, wire_accurate: bool = False,
+            baud: int | None = None, wire_accurate: bool = False,
             calibration_path: str | os.PathLike[str] | None = None) -> Emulation:
     """Virtual servos for `model` (one per joint, and a matching calibration file at
     `calibration_path`, or in a temporary folder removed on exit) or for `servos` / `ids`.

@@ -9,10 +9,13 @@ milliseconds so Bus Watchdogs fire when the host goes quiet.
 
 from __future__ import annotations
 
+import array
 import contextlib
+import fcntl
 import heapq
 import os
 import select
+import termios
 import threading
 import time
 import tty
@@ -22,14 +25,41 @@ from hw.protocol import PacketParser
 from hw.virtual.chain import VirtualChain
 
 IDLE_TICK_S = 0.005
+TCGETS2 = 0x802C542A  # _IOR('T', 0x2A, struct termios2): Linux, the asm-generic value
+SPEED_CODES = {getattr(termios, f"B{b}"): b for b in BAUD_RATES.values()
+               if hasattr(termios, f"B{b}")}
+
+
+def pty_baud(fd: int) -> int | None:
+    """The speed the host set on the pty (its termios), in baud; None if unreadable.
+
+    termios2 (TCGETS2) holds any rate, 4.5 Mbps included; the plain termios speed codes
+    are the fallback.
+    """
+    buf = array.array("i", [0] * 64)
+    with contextlib.suppress(OSError):
+        fcntl.ioctl(fd, TCGETS2, buf)
+        if buf[10] > 0:
+            return int(buf[10])  # c_ospeed
+    try:
+        code = termios.tcgetattr(fd)[5]
+    except termios.error:
+        return None
+    return SPEED_CODES.get(code)
 
 
 class VirtualBus:
-    """A virtual chain served on a pty; `path` is the port a host opens (module docstring)."""
+    """A virtual chain served on a pty; `path` is the port a host opens (module docstring).
 
-    def __init__(self, chain: VirtualChain, wire_accurate: bool = False):
+    With `check_baud`, a servo hears a packet only when the host's port speed equals its
+    Baud Rate item, as on a real bus (at another speed the bytes are noise to it).
+    """
+
+    def __init__(self, chain: VirtualChain, wire_accurate: bool = False,
+                 check_baud: bool = False):
         self.chain = chain
         self.wire_accurate = wire_accurate
+        self.check_baud = check_baud
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)  # no echo, no newline translation before a client opens it
         self.path = os.ttyname(self.slave)
@@ -93,9 +123,11 @@ class VirtualBus:
         t0 = time.monotonic()
         self.bytes_in += len(data)
         byte_time = self._byte_time()
+        baud = pty_baud(self.slave) if self.check_baud else None
         for packet, raw in self.parser.feed(data):
             self.packets += 1
-            replies = self.chain.handle(packet) if packet else self.chain.crc_error(raw)
+            replies = self.chain.handle(packet, baud) if packet else \
+                self.chain.crc_error(raw, baud)
             wire = byte_time * len(raw)
             for reply in replies:
                 due = t0 + wire + reply.delay_s + byte_time * len(reply.data)

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from hw import protocol as p
-from hw.control_table import RETURN_DELAY_UNIT_S, ServoModel
+from hw.control_table import BAUD_RATES, RETURN_DELAY_UNIT_S, ServoModel
 from hw.virtual.faults import FaultInjector
 from hw.virtual.plant import KinematicServoPlant, ServoPlant
 from hw.virtual.servo import VirtualServo
@@ -35,6 +35,7 @@ class VirtualChain:
             ticks = (start_ticks or {}).get(dxl_id, 2048.0)
             self.servos.append(VirtualServo(key, dxl_id, model, self.plant, ticks))
         self.packets_handled = 0
+        self._baud: int | None = None  # the host's speed for the packet in hand, if checked
 
     def attach_plant(self, plant: ServoPlant) -> None:
         """Let `plant` move every shaft from now on (before any host talks to the chain).
@@ -50,10 +51,14 @@ class VirtualChain:
                 plant.add(s.key, position)
                 s.refresh()
 
+    def hears(self, s: VirtualServo) -> bool:
+        """Whether `s` receives the packet in hand (its Baud Rate is the host's speed)."""
+        return self._baud is None or BAUD_RATES.get(s.get("baud_rate")) == self._baud
+
     def by_id(self, dxl_id: int) -> VirtualServo | None:
         for s in self.servos:
             if s.dxl_id == dxl_id:
-                return s
+                return s if self.hears(s) else None
         return None
 
     def tick(self) -> float:
@@ -68,19 +73,24 @@ class VirtualChain:
             return now
 
     # -- packet handling ----------------------------------------------------------------
-    def handle(self, packet: p.Packet) -> list[Reply]:
+    def handle(self, packet: p.Packet, baud: int | None = None) -> list[Reply]:
+        """Answer one instruction packet. `baud`: the host's port speed, when checked —
+        servos configured for another Baud Rate do not hear the packet at all."""
         with self.lock:
             now = self.tick()  # every packet sees the servos as they are right now
             self.packets_handled += 1
+            self._baud = baud
             # Every servo on the bus receives every instruction packet: each one feeds
             # every Bus Watchdog (the e-Manual: "no instruction packet is received").
             for s in self.servos:
-                s.last_contact = now
+                if self.hears(s):
+                    s.last_contact = now
             return self._dispatch(packet, now)
 
-    def crc_error(self, raw: bytes) -> list[Reply]:
+    def crc_error(self, raw: bytes, baud: int | None = None) -> list[Reply]:
         """A packet with a bad CRC: the addressed servo answers CRC Error (not broadcast)."""
         with self.lock:
+            self._baud = baud
             s = self.by_id(raw[4]) if len(raw) > 4 else None
             if s is None or s.get("status_return_level") == 0:
                 return []
@@ -88,7 +98,7 @@ class VirtualChain:
 
     def _targets(self, packet: p.Packet) -> list[VirtualServo]:
         if packet.dxl_id == p.BROADCAST_ID:
-            return list(self.servos)
+            return [s for s in self.servos if self.hears(s)]
         s = self.by_id(packet.dxl_id)
         return [s] if s else []
 

@@ -36,9 +36,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="what moves the shafts: the servo model, or the MuJoCo rig twin")
     p.add_argument("--faults", default="", help="fault spec, e.g. drop:0.05@2,overload=100@3")
     p.add_argument("--fault-seed", type=int, default=0, help="seed of the faults, 0 or more")
-    p.add_argument("--baud", type=int, default=1_000_000,
-                   help="the servos' configured baud: 9600, 57600, 115200, 1000000, 2000000, "
-                        "3000000, 4000000 or 4500000")
+    p.add_argument("--baud", type=int,
+                   help="the servos' Baud Rate, and the only speed they answer at: 9600, "
+                        "57600, 115200, 1000000, 2000000, 3000000, 4000000 or 4500000 "
+                        "(default: 1000000 with --model, a rig set up for trex deploy; "
+                        "57600, the factory setting, with --servos/--ids)")
     p.add_argument("--wire-accurate", action="store_true",
                    help="delay replies by the byte time at --baud plus Return Delay Time")
     p.add_argument("--list-items", action="store_true",
