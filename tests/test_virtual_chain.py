@@ -398,3 +398,11 @@ def test_clear_action_factory_reset_and_undefined_addresses(bus_factory):
     ph.factoryReset(port, sdk.BROADCAST_ID, 0x02)
     assert wait_until(lambda: all(t.get("return_delay_time") == 250 for t in chain.servos))
     assert [t.dxl_id for t in chain.servos] == [1, 2] and s.get("operating_mode") == 3
+
+
+def test_protocol_type_1_leaves_the_protocol_2_bus(bus_factory):
+    chain, port, ph = bus_factory(2)
+    assert ph.write1ByteTxRx(port, 2, ADDR["protocol_type"], 1)[0] == sdk.COMM_SUCCESS
+    assert ph.ping(port, 2)[1] == sdk.COMM_RX_TIMEOUT  # it now speaks Protocol 1.0 only
+    assert ph.ping(port, 1)[1] == sdk.COMM_SUCCESS
+    assert chain.servos[1].get("protocol_type") == 1

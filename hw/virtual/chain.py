@@ -52,7 +52,11 @@ class VirtualChain:
                 s.refresh()
 
     def hears(self, s: VirtualServo) -> bool:
-        """Whether `s` receives the packet in hand (its Baud Rate is the host's speed)."""
+        """Whether `s` receives the packet in hand: it speaks Protocol 2.0 (Protocol
+        Type 2; at 1 it parses Protocol 1.0 only) and, when checked, its Baud Rate is the
+        host's speed."""
+        if s.get("protocol_type") != 2:
+            return False
         return self._baud is None or BAUD_RATES.get(s.get("baud_rate")) == self._baud
 
     def by_id(self, dxl_id: int) -> VirtualServo | None:
