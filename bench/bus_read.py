@@ -40,7 +40,8 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=3000, help="reads per handler")
     ap.add_argument("--rounds", type=int, default=6)
     args = ap.parse_args()
-    emu = subprocess.Popen([sys.executable, "-m", "trex.cli", "emulate", "--servos", "6"],
+    emu = subprocess.Popen([sys.executable, "-m", "trex.cli", "emulate", "--servos", "6",
+                            "--baud", "1000000"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         port = SwitchablePort(emu.stdout.readline().strip())
