@@ -406,3 +406,18 @@ def test_protocol_type_1_leaves_the_protocol_2_bus(bus_factory):
     assert ph.ping(port, 2)[1] == sdk.COMM_RX_TIMEOUT  # it now speaks Protocol 1.0 only
     assert ph.ping(port, 1)[1] == sdk.COMM_SUCCESS
     assert chain.servos[1].get("protocol_type") == 1
+
+
+def test_secondary_id_as_in_the_emanual_example(bus_factory):
+    chain, port, ph = bus_factory(3)
+    a = ADDR
+    for i in (1, 2, 3):
+        ph.write1ByteTxRx(port, i, a["secondary_id"], 5)
+    assert ph.write1ByteTxRx(port, 1, a["led"], 1) == (sdk.COMM_SUCCESS, 0)
+    assert [s.get("led") for s in chain.servos] == [1, 0, 0]
+    # To the Secondary ID: all three act, none answers (no servo has ID 5).
+    assert ph.write1ByteTxRx(port, 5, a["led"], 1)[0] == sdk.COMM_RX_TIMEOUT
+    assert [s.get("led") for s in chain.servos] == [1, 1, 1]
+    # EEPROM cannot be written through a Secondary ID.
+    ph.write1ByteTxRx(port, 5, a["return_delay_time"], 9)
+    assert all(s.get("return_delay_time") == 0 for s in chain.servos)

@@ -153,6 +153,8 @@ class VirtualChain:
         if ins in (p.SYNC_READ, p.FAST_SYNC_READ, p.SYNC_WRITE, p.BULK_READ,
                    p.FAST_BULK_READ, p.BULK_WRITE):
             return self._group(pk, now)
+        if not broadcast and ins in (p.WRITE, p.REG_WRITE, p.ACTION):
+            self._secondary(pk, now)
         servos = self._contact(self._targets(pk), now)
         if not servos:
             return []
@@ -211,6 +213,29 @@ class VirtualChain:
                 self._status(s, errors[0], b"", self._delay(s))
         return [] if broadcast else self._status(s, s.status_error(p.ERR_INSTRUCTION), b"",
                                                  self._delay(s))
+
+    def _secondary(self, pk: p.Packet, now: float) -> None:
+        """Secondary ID(12), e-Manual: every servo whose Secondary ID (0–252) is the
+        packet's ID and whose own ID is not carries out a Write, Reg Write or Action sent
+        to it — never into EEPROM — and returns no status packet."""
+        group = [t for t in self.servos if self.hears(t) and t.dxl_id != pk.dxl_id
+                 and t.get("secondary_id") == pk.dxl_id and pk.dxl_id <= 252]
+        prm = pk.params
+        for t in self._contact(group, now):
+            if pk.instruction == p.ACTION:
+                if t.registered is not None:
+                    t.write(*t.registered)
+                    t.registered = None
+                    t.set("registered_instruction", 0)
+                continue
+            if len(prm) < 3 or any(it.eeprom for _, it in t.model.items_in(p.u16(prm),
+                                                                          len(prm) - 2)):
+                continue
+            if pk.instruction == p.WRITE:
+                t.write(p.u16(prm), prm[2:])
+            else:
+                t.registered = (p.u16(prm), prm[2:])
+                t.set("registered_instruction", 1)
 
     def _group(self, pk: p.Packet, now: float) -> list[Reply]:
         ins, prm = pk.instruction, pk.params
