@@ -421,3 +421,38 @@ def test_secondary_id_as_in_the_emanual_example(bus_factory):
     # EEPROM cannot be written through a Secondary ID.
     ph.write1ByteTxRx(port, 5, a["return_delay_time"], 9)
     assert all(s.get("return_delay_time") == 0 for s in chain.servos)
+
+
+def _stepped_servo():
+    """One servo on a chain whose clock the test moves (no wall clock involved)."""
+    now = [0.0]
+    chain = VirtualChain({1: XL430_W250}, clock=lambda: now[0])
+    s = chain.servos[0]
+    s.write(ADDR["torque_enable"], b"\x01")
+
+    def at(t: float) -> float:
+        now[0] = t
+        chain.tick()
+        return s.get("present_position")
+    return s, at
+
+
+def test_profile_acceleration_ramps_the_speed_up():
+    s, at = _stepped_servo()
+    s.write(ADDR["profile_acceleration"], (10).to_bytes(4, "little"))  # 2146 rev/min²
+    s.write(ADDR["goal_position"], (4000).to_bytes(4, "little"))
+    # a = 10 × 214.577 rev/min² = 0.596 rev/s² = 2441 ticks/s²: after 0.1 s, 12 ticks
+    assert at(0.1) - 2048 == pytest.approx(0.5 * 2441 * 0.1 ** 2, rel=0.2)
+    assert at(0.2) - 2048 == pytest.approx(0.5 * 2441 * 0.2 ** 2, rel=0.2)
+
+
+def test_time_based_profile_takes_the_time_it_is_given():
+    s, at = _stepped_servo()
+    s.write(ADDR["torque_enable"], b"\x00")
+    s.write(ADDR["drive_mode"], bytes([0x04]))  # time-based
+    s.write(ADDR["torque_enable"], b"\x01")
+    s.write(ADDR["profile_velocity"], (1000).to_bytes(4, "little"))  # the move: 1 s
+    s.write(ADDR["profile_acceleration"], (200).to_bytes(4, "little"))  # ramps: 0.2 s
+    s.write(ADDR["goal_position"], (3048).to_bytes(4, "little"))  # 1000 ticks away
+    assert at(0.5) - 2048 == pytest.approx(500, abs=80)  # half way at half time
+    assert at(1.2) == pytest.approx(3048, abs=5)

@@ -57,7 +57,8 @@ class TwinPlant:
     def add(self, key: int, position: float) -> None:
         self._joint_of_key[key] = self._joint(key)
 
-    def configure(self, key: int, gain_per_s: float, max_velocity: float) -> None:
+    def configure(self, key: int, gain_per_s: float, max_velocity: float,
+                  max_acceleration: float | None = None) -> None:
         """The twin's servo dynamics are the MuJoCo actuator's (sim/servo_actuator.py)."""
 
     def _torque(self, j: int, on: bool) -> None:

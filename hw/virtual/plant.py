@@ -28,7 +28,10 @@ class ServoPlant(Protocol):
     def command(self, key: int, goal: float | None) -> None:
         """Goal in shaft ticks, or None for torque off (the shaft is free)."""
 
-    def configure(self, key: int, gain_per_s: float, max_velocity: float) -> None: ...
+    def configure(self, key: int, gain_per_s: float, max_velocity: float,
+                  max_acceleration: float | None = None) -> None:
+        """Position-loop gain (1/s), speed limit (ticks/s), acceleration limit (ticks/s²;
+        None: none), as the servo's Profile items set them."""
 
     def read(self, key: int) -> ShaftState: ...
 
@@ -40,6 +43,7 @@ class _Shaft:
     goal: float | None = None
     gain: float = 20.0  # 1/s
     vmax: float = 1000.0  # ticks/s
+    amax: float | None = None  # ticks/s², None: no acceleration limit
 
 
 class KinematicServoPlant:
@@ -60,9 +64,10 @@ class KinematicServoPlant:
     def add(self, key: int, position: float) -> None:
         self.shafts[key] = _Shaft(position)
 
-    def configure(self, key: int, gain_per_s: float, max_velocity: float) -> None:
+    def configure(self, key: int, gain_per_s: float, max_velocity: float,
+                  max_acceleration: float | None = None) -> None:
         s = self.shafts[key]
-        s.gain, s.vmax = gain_per_s, max_velocity
+        s.gain, s.vmax, s.amax = gain_per_s, max_velocity, max_acceleration
 
     def command(self, key: int, goal: float | None) -> None:
         self.shafts[key].goal = goal
@@ -80,6 +85,9 @@ class KinematicServoPlant:
                 continue
             for _ in range(steps):
                 v = max(-s.vmax, min(s.vmax, s.gain * (s.goal - s.position)))
+                if s.amax is not None:  # the profile's acceleration (its ramp up)
+                    dv = s.amax * dt
+                    v = max(s.velocity - dv, min(s.velocity + dv, v))
                 # Exact for the linear part: do not overshoot the goal within one step.
                 if abs(v * dt) > abs(s.goal - s.position):
                     v = (s.goal - s.position) / dt

@@ -34,6 +34,8 @@ from hw.virtual.plant import ServoPlant
 
 GOALS = ("goal_position", "goal_velocity", "goal_pwm", "goal_current")
 CLEAR_MULTI_TURN = bytes([0x01, 0x44, 0x58, 0x4C, 0x22])  # option 1 and its fixed key
+TIME_BASED = 0x04  # Drive Mode bit 2: time-based profile
+ACCELERATION_UNIT_RPM2 = 214.577  # Profile Acceleration's unit, rev/min²
 # Indirect Data address -> its slot number (hw/control_table.py indirect_addresses)
 INDIRECT_DATA = {indirect_addresses(n)[1]: n for n in range(1, INDIRECT_SLOTS + 1)}
 WATCHDOG_TRIPPED = 0xFF
@@ -108,13 +110,30 @@ class VirtualServo:
         s = logical - self.get("homing_offset") + self.turn_offset
         return (TICKS_PER_TURN - s) if self._reverse() else s
 
-    def _configure_plant(self) -> None:
-        rpm = self.model.no_load_rpm
-        profile = self.get("profile_velocity")
-        if profile:
-            rpm = min(rpm, profile * VELOCITY_UNIT_RPM)
+    def _configure_plant(self, distance: float | None = None) -> None:
+        """The Profile items as the plant's speed and acceleration limits.
+
+        Velocity-based (Drive Mode bit 2 clear): Profile Velocity caps the speed (0.229 rpm),
+        Profile Acceleration the acceleration (214.577 rev/min²). Time-based (bit 2 set):
+        Profile Velocity is the move's time and Profile Acceleration its ramp time (ms), so
+        each Goal Position write (`distance` ticks away) sets the limits that make the
+        trapezoid last that long (a triangle when the ramp is half the time or more).
+        """
+        top = self.model.no_load_rpm / 60.0 * TICKS_PER_TURN
+        vmax, amax = top, None
+        velocity, acceleration = self.get("profile_velocity"), self.get("profile_acceleration")
+        if self.get("drive_mode") & TIME_BASED:
+            if velocity and distance is not None:
+                ramp = min(acceleration, velocity / 2) / 1000.0
+                vmax = min(top, abs(distance) / max(velocity / 1000.0 - ramp, 1e-3))
+                amax = vmax / ramp if ramp > 0 else None
+        else:
+            if velocity:
+                vmax = min(top, velocity * VELOCITY_UNIT_RPM / 60.0 * TICKS_PER_TURN)
+            if acceleration:
+                amax = acceleration * ACCELERATION_UNIT_RPM2 / 3600.0 * TICKS_PER_TURN
         gain = 4.0 * self.get("position_p_gain") / 128.0  # 640 → 20 /s, a 50 ms response
-        self.plant.configure(self.key, max(gain, 1e-3), rpm / 60.0 * TICKS_PER_TURN)
+        self.plant.configure(self.key, max(gain, 1e-3), vmax, amax)
 
     # -- time ---------------------------------------------------------------------------
     def refresh(self) -> None:
@@ -295,6 +314,9 @@ class VirtualServo:
                 self._rebase_turns()
         if name == "goal_position":
             mode = self.get("operating_mode")
+            if self.get("drive_mode") & TIME_BASED:  # the move's time sets its limits
+                present = self.logical_from_shaft(self.plant.read(self.key).position)
+                self._configure_plant(distance=value - present)
             self.set(name, value)
             if self.torque_on and mode in (POSITION_MODE, EXTENDED_POSITION_MODE):
                 self.plant.command(self.key, self.shaft_from_logical(value))
@@ -307,7 +329,8 @@ class VirtualServo:
                 self.plant.command(self.key, shaft)
             else:
                 self.plant.command(self.key, None)
-        elif name in ("position_p_gain", "profile_velocity"):
+        elif name in ("position_p_gain", "profile_velocity", "profile_acceleration",
+                      "drive_mode"):
             self._configure_plant()
 
     def reboot(self) -> None:
