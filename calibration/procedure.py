@@ -23,6 +23,7 @@ from calibration.record import DEFAULT_RIG_SCALE, Calibration, JointCalibration
 from controller.errors import TrexError
 
 MARGIN_TICKS = 10
+HOMING_VALID = 1024  # the Homing Offset Position Control Mode honours (e-Manual)
 MIN_TRAVEL_TICKS = 40  # a joint must move at least this far (~3.5°) at each end
 POSITIVE = {"hip": "swing the leg back", "knee": "fold the shin back",
             "ankle": "raise the toes"}
@@ -88,6 +89,12 @@ def run_procedure(bus: ServoBus, joints: list[str], ids: list[int], prompts: Pro
                                    f"zero; nothing was written, run it again")
         direction = 1 if plus > zero[i] else -1
         offset = 2048 - zero[i] if write_eeprom else held[i]
+        if write_eeprom and abs(offset) > HOMING_VALID:
+            raise CalibrationError(f"{name} (servo {i}): its zero pose reads {zero[i]}, more "
+                                   f"than {HOMING_VALID} ticks from 2048; in Position Control "
+                                   f"Mode the servo ignores such a Homing Offset. Turn its "
+                                   f"horn nearer the middle, or calibrate without "
+                                   f"--write-eeprom; nothing was written")
         result.append(JointCalibration(name, i, models[i].name, zero[i] + offset, direction,
                                        max(0, lo + MARGIN_TICKS + offset),
                                        min(4095, hi - MARGIN_TICKS + offset), offset))

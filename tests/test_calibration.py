@@ -285,3 +285,14 @@ def test_without_eeprom_the_file_records_the_offsets_the_servos_hold(virtual_rig
     for i in (1, 2, 3):
         move(chain, i, 1800)()
     assert check_against_servos(calib, bus, "rig.json") == []
+
+
+def test_write_eeprom_refuses_an_offset_the_servo_would_ignore(virtual_rig):
+    chain, bus = virtual_rig
+    script = [lambda: [move(chain, i, 600)() for i in (1, 2, 3)]]
+    for i in (1, 2, 3):
+        script += [move(chain, i, 900), move(chain, i, 300)]
+    with pytest.raises(CalibrationError, match="ignores such a Homing Offset"):
+        run_procedure(bus, ["a", "b", "c"], [1, 2, 3], ScriptedPrompts(script),
+                      write_eeprom=True)
+    assert all(s.get("homing_offset") == 0 for s in chain.servos)

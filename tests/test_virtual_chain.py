@@ -201,6 +201,7 @@ def test_reboot_restores_ram_and_factory_reset(bus_factory):
     ph.write1ByteTxRx(port, 2, ADDR["led"], 1)
     ph.write4ByteTxRx(port, 2, ADDR["homing_offset"], 77)
     ph.reboot(port, 2)
+    assert wait_until(lambda: ph.ping(port, 2)[1] == sdk.COMM_SUCCESS, 5)  # after its boot
     assert ph.read1ByteTxRx(port, 2, ADDR["led"])[0] == 0
     assert ph.read4ByteTxRx(port, 2, ADDR["homing_offset"])[0] == 77  # EEPROM kept
     assert ph.factoryReset(port, 2, 0x02)[0] == sdk.COMM_SUCCESS
@@ -316,8 +317,12 @@ def test_realtime_tick_counts_milliseconds_and_restarts_on_reboot(bus_factory):
     assert wait_until(lambda: chain.tick() - t0 > 0.25, 5)
     second = ph.read2ByteTxRx(port, 1, ADDR["realtime_tick"])[0]
     assert 200 <= (second - first) % 32768 <= 2000
+    rebooted = chain.clock()
     ph.reboot(port, 1)
-    assert ph.read2ByteTxRx(port, 1, ADDR["realtime_tick"])[0] < second
+    assert ph.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT  # booting: it answers nothing yet
+    assert wait_until(lambda: ph.ping(port, 1)[1] == sdk.COMM_SUCCESS, 5)
+    since = ph.read2ByteTxRx(port, 1, ADDR["realtime_tick"])[0]
+    assert since <= (chain.clock() - rebooted) * 1000 + 20  # counting from the reboot
 
 
 def test_moving_status_reports_profile_and_in_position(bus_factory):
@@ -456,3 +461,32 @@ def test_time_based_profile_takes_the_time_it_is_given():
     s.write(ADDR["goal_position"], (3048).to_bytes(4, "little"))  # 1000 ticks away
     assert at(0.5) - 2048 == pytest.approx(500, abs=80)  # half way at half time
     assert at(1.2) == pytest.approx(3048, abs=5)
+
+
+def test_present_pwm_trajectories_homing_validity_and_startup_torque(bus_factory):
+    chain, port, ph = bus_factory(1)
+    a, s = ADDR, chain.servos[0]
+    assert ph.read2ByteTxRx(port, 1, a["present_pwm"])[0] == 0  # torque off: no drive
+    ph.write1ByteTxRx(port, 1, a["torque_enable"], 1)
+    ph.write4ByteTxRx(port, 1, a["goal_position"], 3500)
+    assert wait_until(lambda: ph.read1ByteTxRx(port, 1, a["moving"])[0], 5)
+    pwm = ph.read2ByteTxRx(port, 1, a["present_pwm"])[0]
+    assert 0 < pwm <= 885  # driving towards the goal
+    assert ph.read4ByteTxRx(port, 1, a["position_trajectory"])[0] == pytest.approx(
+        s.get("present_position"), abs=50)
+    # Position Control Mode ignores a Homing Offset beyond ±1,024 (e-Manual).
+    ph.write1ByteTxRx(port, 1, a["torque_enable"], 0)
+
+    def present() -> int:
+        return ph.read4ByteTxRx(port, 1, a["present_position"])[0]
+
+    before = present()
+    ph.write4ByteTxRx(port, 1, a["homing_offset"], 2000)
+    assert abs(present() - before) < 50
+    ph.write4ByteTxRx(port, 1, a["homing_offset"], 500)
+    assert present() == pytest.approx((before + 500) % 4096, abs=50)
+    # Startup Configuration bit 0: torque on after a reboot.
+    ph.write1ByteTxRx(port, 1, a["startup_configuration"], 1)
+    ph.reboot(port, 1)
+    assert wait_until(lambda: ph.ping(port, 1)[1] == sdk.COMM_SUCCESS, 5)
+    assert ph.read1ByteTxRx(port, 1, a["torque_enable"])[0] == 1

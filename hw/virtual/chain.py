@@ -13,6 +13,11 @@ from hw.virtual.faults import FaultInjector
 from hw.virtual.plant import KinematicServoPlant, ServoPlant
 from hw.virtual.servo import VirtualServo
 
+# A servo answers nothing while it boots after a Reboot. The e-Manual gives no figure; we
+# take 0.3 s, the order of the boot a host sees on an X-series servo (a bounded, documented
+# guess: docs/hardware.md).
+BOOT_S = 0.3
+
 
 class Reply(NamedTuple):
     data: bytes
@@ -36,6 +41,7 @@ class VirtualChain:
             self.servos.append(VirtualServo(key, dxl_id, model, self.plant, ticks))
         self.packets_handled = 0
         self._baud: int | None = None  # the host's speed for the packet in hand, if checked
+        self._now = 0.0  # the clock of the packet in hand
 
     def attach_plant(self, plant: ServoPlant) -> None:
         """Let `plant` move every shaft from now on (before any host talks to the chain).
@@ -55,8 +61,8 @@ class VirtualChain:
         """Whether `s` receives the packet in hand: it speaks Protocol 2.0 (Protocol
         Type 2; at 1 it parses Protocol 1.0 only) and, when checked, its Baud Rate is the
         host's speed."""
-        if s.get("protocol_type") != 2:
-            return False
+        if s.get("protocol_type") != 2 or self._now < s.asleep_until:
+            return False  # another protocol, or still booting after a Reboot
         return self._baud is None or BAUD_RATES.get(s.get("baud_rate")) == self._baud
 
     def by_id(self, dxl_id: int) -> VirtualServo | None:
@@ -83,7 +89,7 @@ class VirtualChain:
         with self.lock:
             now = self.tick()  # every packet sees the servos as they are right now
             self.packets_handled += 1
-            self._baud = baud
+            self._baud, self._now = baud, now
             # Every servo on the bus receives every instruction packet: each one feeds
             # every Bus Watchdog (the e-Manual: "no instruction packet is received").
             for s in self.servos:
@@ -94,7 +100,7 @@ class VirtualChain:
     def crc_error(self, raw: bytes, baud: int | None = None) -> list[Reply]:
         """A packet with a bad CRC: the addressed servo answers CRC Error (not broadcast)."""
         with self.lock:
-            self._baud = baud
+            self._baud, self._now = baud, self.clock()
             s = self.by_id(raw[4]) if len(raw) > 4 else None
             if s is None or s.get("status_return_level") == 0:
                 return []
@@ -197,6 +203,7 @@ class VirtualChain:
                 self._status(s, 0, b"", self._delay(s))
             for t in servos:
                 t.reboot()
+                t.asleep_until = now + BOOT_S
             return reply
         if ins == p.FACTORY_RESET:
             option = prm[0] if prm else 0xFF

@@ -35,6 +35,8 @@ from hw.virtual.plant import ServoPlant
 GOALS = ("goal_position", "goal_velocity", "goal_pwm", "goal_current")
 CLEAR_MULTI_TURN = bytes([0x01, 0x44, 0x58, 0x4C, 0x22])  # option 1 and its fixed key
 TIME_BASED = 0x04  # Drive Mode bit 2: time-based profile
+HOMING_VALID = 1024  # Homing Offset that Position Control Mode honours (e-Manual)
+STARTUP_TORQUE_ON = 0x01  # Startup Configuration(60) bit 0
 ACCELERATION_UNIT_RPM2 = 214.577  # Profile Acceleration's unit, rev/min²
 # Indirect Data address -> its slot number (hw/control_table.py indirect_addresses)
 INDIRECT_DATA = {indirect_addresses(n)[1]: n for n in range(1, INDIRECT_SLOTS + 1)}
@@ -53,6 +55,7 @@ class VirtualServo:
         self.last_contact: float | None = None
         self.booted: float | None = None  # on the chain's clock, set at its first tick
         self.turn_offset = 0  # whole turns a Clear took off the multi-turn count, in ticks
+        self.asleep_until = -math.inf  # booting after a Reboot until then (chain's clock)
         self.temperature = 30.0
         self.voltage = 12.0
         plant.add(key, shaft_ticks)
@@ -102,12 +105,20 @@ class VirtualServo:
     def _reverse(self) -> bool:
         return bool(self.get("drive_mode") & 1)
 
+    def _offset(self) -> int:
+        """Homing Offset as it applies: in Position Control Mode a value beyond ±1,024 is
+        ignored (the e-Manual's note), in the other modes the whole range counts."""
+        offset = self.get("homing_offset")
+        if self.get("operating_mode") == POSITION_MODE and abs(offset) > HOMING_VALID:
+            return 0
+        return offset
+
     def logical_from_shaft(self, shaft: float) -> float:
         s = (TICKS_PER_TURN - shaft) if self._reverse() else shaft
-        return s - self.turn_offset + self.get("homing_offset")
+        return s - self.turn_offset + self._offset()
 
     def shaft_from_logical(self, logical: float) -> float:
-        s = logical - self.get("homing_offset") + self.turn_offset
+        s = logical - self._offset() + self.turn_offset
         return (TICKS_PER_TURN - s) if self._reverse() else s
 
     def _configure_plant(self, distance: float | None = None) -> None:
@@ -141,8 +152,7 @@ class VirtualServo:
         shaft = self.plant.read(self.key)
         logical = self.logical_from_shaft(shaft.position)
         if self.get("operating_mode") != EXTENDED_POSITION_MODE:
-            logical = (logical - self.get("homing_offset")) % TICKS_PER_TURN \
-                + self.get("homing_offset")
+            logical = (logical - self._offset()) % TICKS_PER_TURN + self._offset()
         sign = -1.0 if self._reverse() else 1.0
         self.set("present_position", round(logical))
         rpm = sign * shaft.velocity * 60.0 / TICKS_PER_TURN
@@ -152,8 +162,23 @@ class VirtualServo:
         moving = abs(self.get("present_velocity")) > self.get("moving_threshold")
         self.set("moving", 1 if moving else 0)
         self.set("moving_status", self._moving_status(moving))
+        # The kinematic shaft follows its profile exactly: the trajectory is where it is.
+        self.set("velocity_trajectory", self.get("present_velocity"))
+        self.set("position_trajectory", self.get("present_position"))
+        self.set("present_pwm", self._pwm(shaft.velocity, shaft.load) if self.torque_on else 0)
         self.set("present_temperature", round(self.temperature))
         self.set("present_input_voltage", round(self.voltage * 10))
+
+    def _pwm(self, velocity: float, load: float) -> int:
+        """Present PWM(124) of a DC motor with no external load: the duty that turns it at
+        this speed (back-EMF, as a fraction of the no-load speed) plus the effort (the
+        plant's load, a fraction of stall), within ±PWM Limit. Issue 16's motor model
+        replaces it."""
+        no_load = self.model.no_load_rpm / 60.0 * TICKS_PER_TURN
+        sign = -1.0 if self._reverse() else 1.0
+        duty = sign * velocity / no_load + sign * load
+        limit = self.get("pwm_limit")
+        return round(max(-1.0, min(1.0, duty)) * limit)
 
     def _moving_status(self, moving: bool) -> int:
         """Moving Status(123), e-Manual: bit 0 In-Position and bit 3 Following Error in the
@@ -339,6 +364,8 @@ class VirtualServo:
         self._rebase_turns()
         self.registered = None
         self.last_contact = None
+        if self.get("startup_configuration") & STARTUP_TORQUE_ON:
+            self._apply("torque_enable", 1)  # holds where it woke up
         self.booted = None  # Realtime Tick starts again from 0
 
     def clear(self, params: bytes) -> int:
@@ -354,8 +381,7 @@ class VirtualServo:
     def _rebase_turns(self) -> None:
         """Present Position back to the absolute position within one turn (Clear, a
         reboot, entering Extended Position Control Mode: the e-Manual's Goal Position)."""
-        raw = self.logical_from_shaft(self.plant.read(self.key).position) - \
-            self.get("homing_offset")
+        raw = self.logical_from_shaft(self.plant.read(self.key).position) - self._offset()
         turns = math.floor(raw / TICKS_PER_TURN)
         self.turn_offset += turns * TICKS_PER_TURN
         self.set("goal_position", self.get("goal_position") - turns * TICKS_PER_TURN)
