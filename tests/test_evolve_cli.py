@@ -160,3 +160,16 @@ def test_ray_backend_matches_local(tmp_path):
         ray.shutdown()
     np.testing.assert_array_equal(fitness, local.fitness)
     assert steps == local.physics_steps
+
+
+def test_replay_renders_headless_without_mujoco_gl_set(tmp_path):
+    """A user on a headless machine types the README's command with no MUJOCO_GL: trex
+    picks EGL before MuJoCo is imported (it chooses its GL platform then)."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
+    gif = tmp_path / "gait.gif"
+    r = subprocess.run([sys.executable, "-m", "trex.cli", "replay", "results/tail/best.npz",
+                        "--steps", "20", "--video", str(gif)], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert gif.read_bytes()[:3] == b"GIF"

@@ -12,6 +12,14 @@ and `calibration` together; `trex.cli` is a thin shell over these calls.
 
 from __future__ import annotations
 
+import os as _os
+
+# MuJoCo picks its OpenGL platform when it is first imported, which the imports below do:
+# without a display, offscreen rendering (replay --video) needs EGL; with one, MuJoCo's
+# default (GLFW) serves the viewer and rendering alike. A user's own MUJOCO_GL wins.
+if not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ.setdefault("MUJOCO_GL", "egl")
+
 from trex.calibrating import calibrate, check_calibration, torque_report
 from trex.deployment import DeployReport, DeploySession, deploy
 from trex.emulation import Emulation, EmulationSpec, emulate
