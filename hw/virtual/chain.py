@@ -181,8 +181,7 @@ class VirtualChain:
                     err = t.write(p.u16(prm), prm[2:])
             else:
                 for t in servos:
-                    t.registered = (p.u16(prm), prm[2:])
-                    t.set("registered_instruction", 1)
+                    t.register(p.u16(prm), prm[2:])
                 err = s.status_error()
             if broadcast or not answers:
                 return []
@@ -190,11 +189,7 @@ class VirtualChain:
         if ins == p.ACTION:
             err = 0
             for t in servos:
-                if t.registered is not None:
-                    t.write(*t.registered)
-                    t.registered = None
-                    t.set("registered_instruction", 0)
-                elif t is s:
+                if not t.action() and t is s:
                     err = p.ERR_INSTRUCTION  # the e-Manual: Action without Reg Write
             return [] if broadcast or not self._answers(s, 2) else \
                 self._status(s, s.status_error(err), b"", self._delay(s))
@@ -230,10 +225,7 @@ class VirtualChain:
         prm = pk.params
         for t in self._contact(group, now):
             if pk.instruction == p.ACTION:
-                if t.registered is not None:
-                    t.write(*t.registered)
-                    t.registered = None
-                    t.set("registered_instruction", 0)
+                t.action()
                 continue
             if len(prm) < 3 or any(it.eeprom for _, it in t.model.items_in(p.u16(prm),
                                                                           len(prm) - 2)):
@@ -241,8 +233,7 @@ class VirtualChain:
             if pk.instruction == p.WRITE:
                 t.write(p.u16(prm), prm[2:])
             else:
-                t.registered = (p.u16(prm), prm[2:])
-                t.set("registered_instruction", 1)
+                t.register(p.u16(prm), prm[2:])
 
     def _group(self, pk: p.Packet, now: float) -> list[Reply]:
         ins, prm = pk.instruction, pk.params

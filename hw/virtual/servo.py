@@ -368,6 +368,20 @@ class VirtualServo:
             self._apply("torque_enable", 1)  # holds where it woke up
         self.booted = None  # Realtime Tick starts again from 0
 
+    def register(self, address: int, data: bytes) -> None:
+        """Reg Write: keep the write for the next Action."""
+        self.registered = (address, data)
+        self.set("registered_instruction", 1)
+
+    def action(self) -> bool:
+        """Action: carry out the registered write; False when nothing was registered."""
+        if self.registered is None:
+            return False
+        self.write(*self.registered)
+        self.registered = None
+        self.set("registered_instruction", 0)
+        return True
+
     def clear(self, params: bytes) -> int:
         """Clear 0x01 (the e-Manual): Present Position back within one turn, only while
         the servo stands still (else Result Fail); other options are reserved."""
