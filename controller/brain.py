@@ -84,11 +84,10 @@ class BrainConfig:
                 raise ConfigError(f"brain.{f.name} must be a finite number, got {v!r}")
         for name, (lo, hi) in BOUNDS.items():
             v = getattr(self, name)
-            if not lo <= v <= hi or (lo == 0 and name in POSITIVE and v == 0):
-                raise ConfigError(f"brain.{name} must be "
-                                  f"{'above 0 and at most' if name in POSITIVE else 'in'} "
-                                  f"{'' if name in POSITIVE else f'[{lo:g}, '}{hi:g}"
-                                  f"{'' if name in POSITIVE else ']'}, got {v}")
+            above = name in POSITIVE
+            if not (lo < v <= hi if above else lo <= v <= hi):
+                rule = f"above {lo:g} and at most {hi:g}" if above else f"in [{lo:g}, {hi:g}]"
+                raise ConfigError(f"brain.{name} must be {rule}, got {v}")
         for name, r in self.ranges.items():
             lo, hi = r
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
