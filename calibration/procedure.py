@@ -23,7 +23,9 @@ from calibration.record import DEFAULT_RIG_SCALE, Calibration, JointCalibration
 from controller.errors import TrexError
 
 MARGIN_TICKS = 10
-HOMING_VALID = 1024  # the Homing Offset Position Control Mode honours (e-Manual)
+# The Homing Offset Position Control Mode honours (e-Manual; `calibration` is a leaf and
+# keeps its own copy of hw.control_table.HOMING_VALID, held equal by a test).
+HOMING_VALID = 1024
 MIN_TRAVEL_TICKS = 40  # a joint must move at least this far (~3.5°) at each end
 POSITIVE = {"hip": "swing the leg back", "knee": "fold the shin back",
             "ankle": "raise the toes"}

@@ -21,6 +21,7 @@ RETURN_DELAY_UNIT_S = 2e-6
 BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
               6: 4_000_000, 7: 4_500_000}
 POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
+HOMING_VALID = 1024  # the Homing Offset Position Control Mode honours (e-Manual)
 
 
 def check_baud(baud: object, parameter: str = "baud") -> int:

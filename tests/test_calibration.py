@@ -245,6 +245,9 @@ def test_calibration_constants_match_the_servo_tables():
     assert convert.TICKS_PER_TURN == control_table.TICKS_PER_TURN
     assert convert.VELOCITY_UNIT_RPM == control_table.VELOCITY_UNIT_RPM
     assert set(record.SERVO_MODELS) == set(control_table.MODELS)
+    from calibration import procedure
+
+    assert procedure.HOMING_VALID == control_table.HOMING_VALID
 
 
 def test_check_refuses_a_zero_outside_its_own_limits(tmp_path):

@@ -18,12 +18,11 @@ from controller.atomic import check_writable
 from controller.errors import ConfigError
 from hw.bus import DynamixelBus
 from hw.ids import parse_ids
-from trex.genomes import read_genome
+from trex.genomes import MAX_RECORDED_STEPS, read_genome
 
 DEFAULT_JOINTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee",
                   "right_ankle")
 MIN_RIG_SCALE, MAX_RIG_SCALE = RIG_SCALES
-MAX_RECORDED_STEPS = 216_000  # an hour of ticks: a recording holds every tick's state
 
 
 def check_rig_scale(scale: float | None) -> float:

@@ -19,6 +19,7 @@ from controller.errors import GenomeError, TrexError
 
 DEFAULT_STEPS = 3000  # Table 1's episode, for genomes that do not record theirs
 MAX_STEPS = 10_000_000
+MAX_RECORDED_STEPS = 216_000  # an hour of ticks: a recording holds every tick's state
 
 
 @dataclass(frozen=True)

@@ -8,10 +8,9 @@ from typing import Any
 
 from controller.atomic import check_writable
 from controller.errors import ConfigError
-from trex.genomes import MAX_STEPS, read_genome
+from trex.genomes import MAX_RECORDED_STEPS, MAX_STEPS, read_genome
 
 MAX_VIDEO_SIZE = (1920, 1080)
-MAX_VIDEO_STEPS = 216_000
 
 
 @dataclass(frozen=True)
@@ -91,9 +90,9 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
                                       (trajectory, "trajectory", (".npz",))):
         if path is not None:
             check_writable(path, parameter, suffixes)
-            if n > MAX_VIDEO_STEPS:
+            if n > MAX_RECORDED_STEPS:
                 raise ConfigError(f"steps {n}: a {parameter} records every tick; at most "
-                                  f"{MAX_VIDEO_STEPS} (one hour)")
+                                  f"{MAX_RECORDED_STEPS} (one hour)")
     record = gait or video is not None or trajectory is not None
     result, rec = sim_replay.replay(built, g.vector, g.brain, n, record=record,
                                     fall_rule=fall_rule)

@@ -23,6 +23,7 @@ from hw.control_table import (
     BUS_WATCHDOG_UNIT_S,
     CENTER_TICK,
     EXTENDED_POSITION_MODE,
+    HOMING_VALID,
     INDIRECT_SLOTS,
     POSITION_MODE,
     TICKS_PER_TURN,
@@ -35,7 +36,6 @@ from hw.virtual.plant import ServoPlant
 GOALS = ("goal_position", "goal_velocity", "goal_pwm", "goal_current")
 CLEAR_MULTI_TURN = bytes([0x01, 0x44, 0x58, 0x4C, 0x22])  # option 1 and its fixed key
 TIME_BASED = 0x04  # Drive Mode bit 2: time-based profile
-HOMING_VALID = 1024  # Homing Offset that Position Control Mode honours (e-Manual)
 STARTUP_TORQUE_ON = 0x01  # Startup Configuration(60) bit 0
 ACCELERATION_UNIT_RPM2 = 214.577  # Profile Acceleration's unit, rev/min²
 # Indirect Data address -> its slot number (hw/control_table.py indirect_addresses)
