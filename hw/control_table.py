@@ -150,6 +150,9 @@ class ServoModel:
     # write touches (the table has 160-odd items; a Sync Write touches one)
     ordered: tuple[tuple[str, Item], ...] = field(init=False, repr=False, compare=False)
     starts: tuple[int, ...] = field(init=False, repr=False, compare=False)
+    # name -> (start, end, signed): what reading or writing an item's bytes needs, resolved
+    # once (the virtual servos read items hundreds of times a packet)
+    spans: dict[str, tuple[int, int, bool]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "by_address",
@@ -157,6 +160,8 @@ class ServoModel:
         ordered = tuple(sorted(self.items.items(), key=lambda kv: kv[1].address))
         object.__setattr__(self, "ordered", ordered)
         object.__setattr__(self, "starts", tuple(it.address for _, it in ordered))
+        object.__setattr__(self, "spans", {n: (it.address, it.address + it.size, it.signed)
+                                           for n, it in self.items.items()})
 
     def items_in(self, address: int, length: int) -> list[tuple[str, Item]]:
         """The items that overlap [address, address + length)."""

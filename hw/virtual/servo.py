@@ -64,14 +64,12 @@ class VirtualServo:
 
     # -- raw access -------------------------------------------------------------------
     def get(self, name: str) -> int:
-        it = self.model.items[name]
-        return int.from_bytes(self.mem[it.address:it.address + it.size], "little",
-                              signed=it.signed)
+        start, end, signed = self.model.spans[name]
+        return int.from_bytes(self.mem[start:end], "little", signed=signed)
 
     def set(self, name: str, value: int) -> None:
-        it = self.model.items[name]
-        self.mem[it.address:it.address + it.size] = int(value).to_bytes(
-            it.size, "little", signed=it.signed)
+        start, end, signed = self.model.spans[name]
+        self.mem[start:end] = int(value).to_bytes(end - start, "little", signed=signed)
 
     @property
     def dxl_id(self) -> int:
@@ -149,22 +147,25 @@ class VirtualServo:
     # -- time ---------------------------------------------------------------------------
     def refresh(self) -> None:
         """Copy the plant's shaft into the Present items (the plant is advanced already)."""
+        # Runs for every servo on every packet: each item read once.
         shaft = self.plant.read(self.key)
         logical = self.logical_from_shaft(shaft.position)
         if self.get("operating_mode") != EXTENDED_POSITION_MODE:
-            logical = (logical - self._offset()) % TICKS_PER_TURN + self._offset()
+            offset = self._offset()
+            logical = (logical - offset) % TICKS_PER_TURN + offset
         sign = -1.0 if self._reverse() else 1.0
-        self.set("present_position", round(logical))
-        rpm = sign * shaft.velocity * 60.0 / TICKS_PER_TURN
-        self.set("present_velocity", round(rpm / VELOCITY_UNIT_RPM))
+        position = round(logical)
+        velocity = round(sign * shaft.velocity * 60.0 / TICKS_PER_TURN / VELOCITY_UNIT_RPM)
+        self.set("present_position", position)
+        self.set("present_velocity", velocity)
         load_item = self.model.items[self.model.load_item]
         self.set(self.model.load_item, round(sign * shaft.load * load_item.high))
-        moving = abs(self.get("present_velocity")) > self.get("moving_threshold")
+        moving = abs(velocity) > self.get("moving_threshold")
         self.set("moving", 1 if moving else 0)
         self.set("moving_status", self._moving_status(moving))
         # The kinematic shaft follows its profile exactly: the trajectory is where it is.
-        self.set("velocity_trajectory", self.get("present_velocity"))
-        self.set("position_trajectory", self.get("present_position"))
+        self.set("velocity_trajectory", velocity)
+        self.set("position_trajectory", position)
         self.set("present_pwm", self._pwm(shaft.velocity, shaft.load) if self.torque_on else 0)
         self.set("present_temperature", round(self.temperature))
         self.set("present_input_voltage", round(self.voltage * 10))
