@@ -205,14 +205,14 @@ def _add_leg(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, side: str, hip_x:
     body, pos = torso, hip_pos
     for (seg, length, radius, mass), joint in zip(segments, m.joints[:2], strict=True):
         body = body.add_body(name=f"{side}_{seg}", pos=pos)
-        _add_leg_joint(body, side, joint, k, m.servo)
+        _add_leg_joint(body, side, joint, k, m.servo, m.joint_friction)
         # The capsule stops one radius short of the next joint so the shin's rounded
         # end never reaches the ground below the ankle (the foot carries the contact).
         _capsule(body, f"{side}_{seg}", (0, 0, 0), (0, 0, -k.length(length - radius)),
                  k.length(radius), k.mass(mass))
         pos = [0, 0, -k.length(length)]
     foot = body.add_body(name=f"{side}_foot", pos=pos)
-    _add_leg_joint(foot, side, m.joints[2], k, m.servo)
+    _add_leg_joint(foot, side, m.joints[2], k, m.servo, m.joint_friction)
     # Where the foot box sits in the foot body: under the ankle (the paper's variants), or
     # at the lower end of the metatarsus (digitigrade: the animal stands on its toes).
     toe_x, toe_z, part = k.length(m.foot_ahead), 0.0, "foot"
@@ -242,7 +242,10 @@ def _add_leg(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, side: str, hip_x:
                   size=[k.length(0.05), 0, 0])
 
 
-def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled, servo=None) -> None:
+def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled, servo=None,
+                   friction: float = 0.0) -> None:
+    # friction: a scenario's dry joint friction, a fraction of the joint's torque limit
+    limit = servo.force_limit if servo else k.torque(joint.torque_limit_nm)
     body.add_joint(
         name=f"{side}_{joint.name}",
         type=mujoco.mjtJoint.mjJNT_HINGE,
@@ -250,7 +253,7 @@ def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled, servo=Non
         range=list(joint.range_rad),
         armature=servo.armature if servo else k.inertia(2.0),
         damping=servo.damping if servo else 0.0,
-        frictionloss=servo.frictionloss if servo else 0.0,
+        frictionloss=(servo.frictionloss if servo else 0.0) + friction * limit,
     )
 
 

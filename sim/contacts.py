@@ -69,7 +69,7 @@ class ContactAccumulator:
     """Running contact figures of P individuals (`add` once per tick)."""
 
     def __init__(self, layout: SensorLayout, population: int, timestep: float,
-                 weight_n: float):
+                 weight_n: float | np.ndarray):
         names = [n for n in SENSOR_GROUP if n in layout.slices]
         starts = _starts(layout, names)
         self.n = len(names)
@@ -79,7 +79,7 @@ class ContactAccumulator:
         for i, n in enumerate(names):
             self.group[i, GROUPS.index(SENSOR_GROUP[n])] = 1.0
         self.h = timestep
-        self.weight = weight_n
+        self.weight = np.broadcast_to(np.asarray(weight_n, dtype=float), (population,))
         # count, fx and fz blocks summed into their groups by one matrix product
         self.blocks = np.kron(np.eye(3), self.group)
         feet = _starts(layout, FEET)
@@ -137,9 +137,10 @@ class ContactAccumulator:
         centroid, pos, vel, omega = (f[..., 2 + 6 * i: 8 + 6 * i].reshape(*f.shape[:2], 2, 3)
                                      for i in range(4))
         v = vel + np.cross(omega, centroid - pos)  # the material under the load
-        loaded = fz > LOADED_BW * self.weight
+        threshold = LOADED_BW * self.weight[rows]
+        loaded = fz > threshold[:, None, None]
         self.slip[rows] += (np.hypot(v[..., 0], v[..., 1]) * loaded).sum(axis=1) * self.h
-        tick_loaded = fz.mean(axis=1) > LOADED_BW * self.weight  # (n, 2)
+        tick_loaded = fz.mean(axis=1) > threshold[:, None]  # (n, 2)
         off = self.off_ticks[rows]
         self.touchdowns[rows] += tick_loaded & (off >= self.swing)
         self.loaded_ticks[rows] += tick_loaded

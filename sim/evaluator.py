@@ -17,9 +17,11 @@ or an individual's place in the population (tests/test_evaluator.py).
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import mujoco
 import numpy as np
@@ -33,6 +35,9 @@ from sim.builder import STAND_KEY, BuiltModel, joint_limits
 from sim.contacts import GRAVITY, ContactAccumulator, ContactSummary
 from sim.gait import ARRIVAL_M, GaitFigures
 from sim.readout import SensorLayout
+
+if TYPE_CHECKING:
+    from sim.scenario import World
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 FALL_RULES = ("height", "contact")
@@ -133,19 +138,75 @@ class PopulationEvaluator:
     def controller(self, genomes: np.ndarray) -> Controller:
         return Controller(genomes, self.brain, self.built.joint_names, self.limits, self.stance)
 
-    def evaluate(self, genomes: np.ndarray) -> EpisodeResult:
+    def evaluate(self, genomes: np.ndarray, worlds: Sequence[World] | None = None
+                 ) -> EpisodeResult:
+        """Every genome's episode; with `worlds` (K scenarios, sim/scenario.py), every
+        genome on every world: row p·K + k of the result is genome p in world k."""
         genomes = np.atleast_2d(np.asarray(genomes, dtype=float))
-        parts = [p for p in np.array_split(genomes, min(self.workers, len(genomes))) if len(p)]
-        if self._pool is None or len(parts) == 1:
-            results = [self._lanes[0].run(parts[0])]
+        rows = self._rows(len(genomes), worlds)
+        if worlds:
+            genomes = np.repeat(genomes, len(worlds), axis=0)
+        n = len(genomes)
+        bounds = [(int(b[0]), int(b[-1]) + 1) for b in
+                  np.array_split(np.arange(n), min(self.workers, n)) if len(b)]
+        jobs = [(genomes[a:b], rows.part(a, b)) for a, b in bounds]
+        if self._pool is None or len(jobs) == 1:
+            results = [self._lanes[0].run(*jobs[0])]
         else:
-            futures = [self._pool.submit(lane.run, part)
-                       for lane, part in zip(self._lanes, parts, strict=False)]
+            futures = [self._pool.submit(lane.run, *job)
+                       for lane, job in zip(self._lanes, jobs, strict=False)]
             results = [f.result() for f in futures]
         if self.episode.record:
             self.last_recording = Recording(*(np.concatenate(r, axis=1) for r in
                                               zip(*(res[1] for res in results), strict=True)))
         return _merge([res[0] for res in results])
+
+    def _rows(self, population: int, worlds: Sequence[World] | None) -> _Rows:
+        """What each row of the batch runs in: the evaluator's own model, or the worlds."""
+        m = self.model
+        if not worlds:
+            return _Rows([m] * population, np.tile(self._state0, (population, 1)),
+                         np.tile(self._sensor0, (population, 1)),
+                         np.tile(self.built.destination, (population, 1)),
+                         np.full(population, float(m.body_subtreemass[0]) * GRAVITY),
+                         None, np.zeros(population, dtype=int), np.full(population, -1),
+                         np.zeros((population, 2)))
+        for w in worlds:
+            wm = w.built.model
+            if (wm.nq, wm.nv, wm.nu, wm.na, wm.nsensordata) != (m.nq, m.nv, m.nu, m.na,
+                                                                m.nsensordata):
+                raise ValueError("every world must be the evaluator's body plan")
+        k = np.tile(np.arange(len(worlds)), population)
+        noisy = [w.senses for w in worlds if w.senses is not None]
+        senses = None
+        if noisy:
+            steps = self.episode.steps
+            zero = np.zeros((steps, 12))
+            table = np.stack([np.hstack(w.senses) if w.senses is not None else zero
+                              for w in worlds])  # (K, T, 12)
+            senses = table[k]
+        pick = lambda f: np.stack([np.asarray(f(w)) for w in worlds])[k]  # noqa: E731
+        return _Rows([worlds[i].built.model for i in k], pick(lambda w: w.state0),
+                     pick(lambda w: w.sensor0), pick(lambda w: w.built.destination),
+                     pick(lambda w: w.weight_n), senses, pick(lambda w: w.delay_ticks),
+                     pick(lambda w: w.push_tick), pick(lambda w: w.push_velocity))
+
+
+class _Rows(NamedTuple):
+    """Per-row world of a batch (row = one episode)."""
+
+    models: list[mujoco.MjModel]
+    state0: np.ndarray  # (n, nstate)
+    sensor0: np.ndarray  # (n, nsensordata)
+    destination: np.ndarray  # (n, 3)
+    weight_n: np.ndarray  # (n,)
+    senses: np.ndarray | None  # (n, T, 12): eye distance ×, eye angle, attitude, joints
+    delay: np.ndarray  # (n,) ticks
+    push_tick: np.ndarray  # (n,), -1 for none
+    push_velocity: np.ndarray  # (n, 2)
+
+    def part(self, a: int, b: int) -> _Rows:
+        return _Rows(*(None if v is None else v[a:b] for v in self))
 
 
 def _merge(parts: list[EpisodeResult]) -> EpisodeResult:
@@ -176,17 +237,20 @@ class _Lane:
         self.ev = ev
         self.data = [mujoco.MjData(ev.model)]
         self.rollout = rollout.Rollout(nthread=0)  # steps on the lane's own thread
-        self.models: list[mujoco.MjModel] = []
+        self.world_models: list[mujoco.MjModel] = []
 
     def close(self) -> None:
         self.rollout.close()
 
-    def run(self, genomes: np.ndarray) -> tuple[EpisodeResult, Recording | None]:
+    def run(self, genomes: np.ndarray, world: _Rows) -> tuple[EpisodeResult, Recording | None]:
         ev, spec = self.ev, self.ev.episode
-        P, m, nsub, layout = genomes.shape[0], ev.model, ev.substeps, ev.layout
+        P, m, nsub = genomes.shape[0], ev.model, ev.substeps
+        layout = dataclasses.replace(ev.layout, destination=world.destination,
+                                     _dest_cache={})
+        self.world_models = world.models
         ctl = ev.controller(genomes)
-        state = np.tile(ev._state0, (P, 1))
-        sd = np.tile(ev._sensor0, (P, 1))
+        state = world.state0.copy()
+        sd = world.sensor0.copy()
         qpos = layout.slices["qpos"]
         ctl.reset(sd[:, qpos])
         acc = FitnessAccumulator(ev.fitness_spec, P)
@@ -200,7 +264,13 @@ class _Lane:
         fell_time = np.full(P, np.nan)
         active = np.ones(P, dtype=bool)
         early = spec.early_stop
-        weight = float(m.body_subtreemass[0]) * GRAVITY
+        weight = world.weight_n
+        senses = world.senses
+        delayed = bool(world.delay.any())
+        if delayed:  # the targets of the last MAX_DELAY + 1 ticks; before the first, stance
+            past = np.tile(ev.stance, (3, P, 1))
+            everyone = np.arange(P)
+        pushes = np.flatnonzero(world.push_tick >= 0)
         contacts = ContactAccumulator(layout, P, m.opt.timestep, weight)
         arrival = np.full(P, np.nan)  # first time an eye is within ARRIVAL_M
         arrival_xy = np.full((P, 2), np.nan)
@@ -226,7 +296,17 @@ class _Lane:
             fell_time[fallen] = t * CONTROL_DT
             if early:
                 active &= np.isnan(fell_time)
-            ctrl[:] = ctl.tick(body, sd[:, qpos], geometry)[:, None, :]
+            if senses is None:
+                targets = ctl.tick(body, sd[:, qpos], geometry)
+            else:
+                targets = ctl.tick(*_sensed(body, sd[:, qpos], geometry, senses[:, t]))
+            if delayed:
+                past[t % 3] = targets
+                targets = past[(t - world.delay) % 3, everyone]
+            ctrl[:] = targets[:, None, :]
+            if pushes.size:
+                now = pushes[world.push_tick[pushes] == t]
+                state[now, ev._qvel.start:ev._qvel.start + 2] += world.push_velocity[now]
             rows = np.flatnonzero(active) if early else slice(None)
             n = rows.size if early else P
             if n == 0:
@@ -272,9 +352,9 @@ class _Lane:
               warm: np.ndarray, st: np.ndarray, sd: np.ndarray, rows) -> None:
         """One tick of physics for `rows`: state, sensordata and warm-start updated."""
         n = st.shape[0]
-        if len(self.models) != n:
-            self.models = [self.ev.model] * n
-        self.rollout.rollout(self.models, self.data, state[rows], ctrl[rows],
+        models = self.world_models if n == len(self.world_models) else [
+            self.world_models[i] for i in rows]
+        self.rollout.rollout(models, self.data, state[rows], ctrl[rows],
                              nstep=self.ev.substeps, initial_warmstart=warm[rows], state=st,
                              sensordata=sd, skip_checks=True)
         qv, h = self.ev._qvel, self.ev.model.opt.timestep
@@ -290,3 +370,13 @@ class _Lane:
                         np.full((T, P, self.ev.model.nu), np.nan))
         rec.states[0], rec.sensordata[0] = state, sd
         return rec
+
+
+def _sensed(body: BodyState, q: np.ndarray, geometry: EyeGeometry, noise: np.ndarray
+            ) -> tuple[BodyState, np.ndarray, EyeGeometry]:
+    """What the controller reads through noisy senses (noise: (n, 12), sim/scenario.py's
+    channels); eq. (5) and the fall rule keep the truth."""
+    seen = EyeGeometry(geometry.distance * (1.0 + noise[:, 0:2]),
+                       geometry.angle + noise[:, 2:4])
+    return (body._replace(pitch=body.pitch + noise[:, 4], roll=body.roll + noise[:, 5]),
+            q + noise[:, 6:12], seen)

@@ -50,7 +50,7 @@ class GaitFigures(NamedTuple):
     @staticmethod
     def of(c: ContactSummary, seconds: np.ndarray, distance_m: np.ndarray,
            arrival_time_s: np.ndarray, distance_until_arrival_m: np.ndarray,
-           weight_n: float) -> GaitFigures:
+           weight_n: float | np.ndarray) -> GaitFigures:
         until = np.where(np.isnan(arrival_time_s), seconds, arrival_time_s)
         steps = c.touchdowns.sum(axis=1)
         ticks = np.maximum(np.round(seconds / CONTROL_DT), 1)[:, None]

@@ -99,6 +99,7 @@ class Morphology:
     servo: ServoActuator | None = None
     default_scale: float = 1.0
     ground_friction: float = 1.0
+    joint_friction: float = 0.0  # dry friction of each leg joint, × its torque limit
     tail_may_touch: bool = False  # the tail-support model stands on its tail (a tripod)
     # Where the destination is, at full size: the paper's 15 m straight ahead by default
     # (a scenario moves it: trex/scenarios.py).

@@ -14,11 +14,14 @@ come first and E ranks the gaits that meet them.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from sim.builder import BuiltModel, build_spec
 from sim.contacts import GROUPS
 from sim.evaluator import EpisodeResult, PopulationEvaluator
+from sim.scenario import World
 
 OBJECTIVES = ("paper", "gait")
 SLIP_PER_DISTANCE = 0.10
@@ -71,13 +74,33 @@ def half_step(built: BuiltModel) -> BuiltModel:
                       scale=built.scale, name=built.spec.modelname)
 
 
-def scores(ev: PopulationEvaluator, genomes: np.ndarray, objective: str
+AGGREGATES = ("mean", "mean-std", "worst")
+
+
+def aggregate(per_episode: np.ndarray, k: int, how: str = "mean") -> np.ndarray:
+    """Rows p·k … p·k + k − 1 (one genome's k scenarios) → that genome's score, (P,).
+    `mean` (the default), `mean-std` (mean − one standard deviation: a gait that fails
+    one scenario in four loses more than its average says), or `worst` (the minimum)."""
+    s = np.asarray(per_episode, dtype=float).reshape(-1, k)
+    if how == "mean":
+        return s.mean(axis=1)
+    if how == "mean-std":
+        return s.mean(axis=1) - s.std(axis=1)
+    if how == "worst":
+        return s.min(axis=1)
+    raise ValueError(f"aggregate must be one of {AGGREGATES}, got {how!r}")
+
+
+def scores(ev: PopulationEvaluator, genomes: np.ndarray, objective: str,
+           worlds: Sequence[World] | None = None, how: str = "mean"
            ) -> tuple[np.ndarray, int]:
-    """(selection scores, physics steps) of `genomes` on one evaluator."""
-    r = ev.evaluate(genomes)
+    """(selection scores, physics steps) of `genomes` on one evaluator; with `worlds`,
+    each genome's score aggregated over them (`aggregate`)."""
+    r = ev.evaluate(genomes, worlds)
     m = ev.built.morphology
-    return (selection_score(r, objective, m.fitness_weights, ev.episode.steps, ev.built.scale,
-                            m.tail_may_touch), r.physics_steps)
+    per = selection_score(r, objective, m.fitness_weights, ev.episode.steps, ev.built.scale,
+                          m.tail_may_touch)
+    return (aggregate(per, len(worlds), how) if worlds else per), r.physics_steps
 
 
 STEP_CHECK_FRACTION = 0.2

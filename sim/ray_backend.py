@@ -13,11 +13,13 @@ from controller.errors import ConfigError
 
 
 def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_stop: bool,
-                    fall_rule: str, objective: str, substeps_factor: int,
-                    genomes: np.ndarray) -> tuple[np.ndarray, int]:
+                    fall_rule: str, objective: str, aggregate: str, substeps_factor: int,
+                    scenarios: list[dict] | None, genomes: np.ndarray
+                    ) -> tuple[np.ndarray, int]:
     from controller.brain import brain_from_dict
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from sim.objective import half_step, scores
+    from sim.scenario import Scenario, build_worlds
     from sim.variants import build_variant
 
     built = build_variant(model, scale=scale)
@@ -26,7 +28,10 @@ def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_sto
     with PopulationEvaluator(built, brain_from_dict(brain),
                              EpisodeSpec(steps=steps, early_stop=early_stop,
                                          fall_rule=fall_rule), workers=1) as ev:
-        return scores(ev, genomes, objective)
+        worlds = None if scenarios is None else build_worlds(
+            built.morphology, [Scenario(**d) for d in scenarios], built.scale,
+            built.spec.modelname, steps, substeps_factor)
+        return scores(ev, genomes, objective, worlds, aggregate)
 
 
 class RayEvaluation:
@@ -35,7 +40,7 @@ class RayEvaluation:
     def __init__(self, model: str, scale: float, brain: dict, steps: int, early_stop: bool,
                  fall_rule: str = "contact", objective: str = "paper",
                  address: str | None = None, num_cpus: int | None = None,
-                 chunks: int | None = None):
+                 chunks: int | None = None, aggregate: str = "mean"):
         try:
             import ray
         except ImportError:
@@ -51,13 +56,15 @@ class RayEvaluation:
                 raise ConfigError(f"cannot reach a Ray cluster at {address or 'local'}: {e}; "
                                   f"start one with 'ray start --head' or drop --address") from None
         self.remote = ray.remote(_evaluate_chunk)
-        self.args = (model, scale, brain, steps, early_stop, fall_rule, objective)
+        self.args = (model, scale, brain, steps, early_stop, fall_rule, objective, aggregate)
         self.chunks = chunks or max(1, int(ray.cluster_resources().get("CPU", 1)))
 
-    def __call__(self, genomes: np.ndarray, substeps_factor: int = 1
-                 ) -> tuple[np.ndarray, int]:
+    def __call__(self, genomes: np.ndarray, substeps_factor: int = 1,
+                 scenarios: list[dict] | None = None) -> tuple[np.ndarray, int]:
+        """Scores of `genomes`; with `scenarios` (Scenario dicts), each genome's aggregate
+        over all of them (every chunk runs its genomes on all the scenarios)."""
         parts = np.array_split(np.asarray(genomes, dtype=float), min(self.chunks, len(genomes)))
-        refs = [self.remote.remote(*self.args, substeps_factor, part)
+        refs = [self.remote.remote(*self.args, substeps_factor, scenarios, part)
                 for part in parts if len(part)]
         results = self.ray.get(refs)
         return (np.concatenate([f for f, _ in results]), int(sum(s for _, s in results)))

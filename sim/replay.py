@@ -27,8 +27,8 @@ def replay(built: BuiltModel, genome: np.ndarray, brain: BrainConfig, steps: int
         return result, ev.last_recording
 
 
-def report(result: EpisodeResult, steps: int) -> dict:
-    """The JSON report of one replayed individual (row 0 of `result`)."""
+def report(result: EpisodeResult, steps: int, i: int = 0) -> dict:
+    """The JSON report of one replayed individual (row `i` of `result`)."""
     def num(v) -> float | None:
         v = float(v)
         return v if math.isfinite(v) else None
@@ -36,29 +36,29 @@ def report(result: EpisodeResult, steps: int) -> dict:
     out = {
         "steps": steps,
         "seconds": steps * CONTROL_DT,
-        "fitness": num(result.fitness[0]),
-        "forward_distance_m": num(result.forward_distance_m[0]),
-        "min_eye_distance_m": num(result.min_eye_distance_m[0]),
-        "final_eye_distance_m": num(result.final_eye_distance_m[0]),
-        "in_band_fraction": num(result.in_band_fraction[0]),
-        "fell": bool(result.fell[0]),
-        "fell_time_s": num(result.fell_time_s[0]),
-        "final_pitch_deg": num(np.degrees(result.final_pitch_rad[0])),
-        "max_abs_pitch_deg": num(np.degrees(result.max_abs_pitch_rad[0])),
+        "fitness": num(result.fitness[i]),
+        "forward_distance_m": num(result.forward_distance_m[i]),
+        "min_eye_distance_m": num(result.min_eye_distance_m[i]),
+        "final_eye_distance_m": num(result.final_eye_distance_m[i]),
+        "in_band_fraction": num(result.in_band_fraction[i]),
+        "fell": bool(result.fell[i]),
+        "fell_time_s": num(result.fell_time_s[i]),
+        "final_pitch_deg": num(np.degrees(result.final_pitch_rad[i])),
+        "max_abs_pitch_deg": num(np.degrees(result.max_abs_pitch_rad[i])),
     }
-    out.update({f"term_{k}": num(v[0]) for k, v in result.terms.items()})
+    out.update({f"term_{k}": num(v[i]) for k, v in result.terms.items()})
     c = result.contacts
-    total = float(c.vertical_impulse_n_s[0].sum())
+    total = float(c.vertical_impulse_n_s[i].sum())
     out["contacts"] = {
         "weight_share": {g: num(v / total) if total else None
-                         for g, v in zip(GROUPS, c.vertical_impulse_n_s[0], strict=True)},
-        "forward_impulse_n_s": {g: num(v) for g, v in zip(GROUPS, c.forward_impulse_n_s[0],
+                         for g, v in zip(GROUPS, c.vertical_impulse_n_s[i], strict=True)},
+        "forward_impulse_n_s": {g: num(v) for g, v in zip(GROUPS, c.forward_impulse_n_s[i],
                                                             strict=True)},
-        "peak_ground_force_n": num(c.peak_ground_force_n[0]),
-        "body_touch_time_s": num(c.body_touch_time_s[0]),
-        "tail_touch_time_s": num(c.tail_touch_time_s[0]),
+        "peak_ground_force_n": num(c.peak_ground_force_n[i]),
+        "body_touch_time_s": num(c.body_touch_time_s[i]),
+        "tail_touch_time_s": num(c.tail_touch_time_s[i]),
     }
-    out["gait"] = result.gait.row(0)
+    out["gait"] = result.gait.row(i)
     return out
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +19,7 @@ import numpy as np
 
 from controller.errors import ConfigError
 from trex.genomes import read_genome
-from trex.scenarios import Scenario, apply, scenarios
+from trex.scenarios import Scenario, scenarios
 
 ARRIVAL_M = 1.5
 IN_BAND = 0.95
@@ -59,23 +58,23 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (max(0.0, c - h), min(1.0, c + h))
 
 
-def _episode(built, genome, scenario: Scenario) -> dict[str, Any]:
-    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+def _rows(r, steps: int, scale: float, chosen: list[Scenario]) -> list[dict[str, Any]]:
     from sim.replay import report
 
-    with PopulationEvaluator(built, genome.brain, EpisodeSpec(steps=genome.steps)) as ev:
-        r = ev.evaluate(genome.vector[None])
-    rep = report(r, genome.steps)
-    success = (rep["final_eye_distance_m"] is not None
-               and rep["final_eye_distance_m"] <= ARRIVAL_M * built.scale
-               and not rep["fell"] and rep["in_band_fraction"] >= IN_BAND
-               and abs(rep["final_pitch_deg"] or 180.0) <= PITCH_DEG)
     keys = ("fitness", "forward_distance_m", "min_eye_distance_m", "final_eye_distance_m",
             "in_band_fraction", "fell", "fell_time_s", "final_pitch_deg")
-    torso_end = r.gait.distance_m[0]
-    return {"scenario": scenario.to_dict(), "success": bool(success),
-            **{k: rep[k] for k in keys}, "arrival_time_s": rep["gait"]["arrival_time_s"],
-            "distance_m": float(torso_end)}
+    out = []
+    for i, s in enumerate(chosen):
+        rep = report(r, steps, i)
+        success = (rep["final_eye_distance_m"] is not None
+                   and rep["final_eye_distance_m"] <= ARRIVAL_M * scale
+                   and not rep["fell"] and rep["in_band_fraction"] >= IN_BAND
+                   and abs(rep["final_pitch_deg"] or 180.0) <= PITCH_DEG)
+        out.append({"scenario": s.to_dict(), "success": bool(success),
+                    **{k: rep[k] for k in keys},
+                    "arrival_time_s": rep["gait"]["arrival_time_s"],
+                    "distance_m": float(r.gait.distance_m[i])})
+    return out
 
 
 def evaluate(genome: str | os.PathLike[str], model: str | None = None,
@@ -102,7 +101,7 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
                           f"{episodes!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 64:
         raise ConfigError(f"workers must be a whole number from 1 to 64, got {workers!r}")
-    chosen = scenarios(scenarios_spec, episodes, seed)
+    chosen = scenarios(scenarios_spec, episodes, seed, "evaluate")
     base = morphology(name)
     if servo_params is not None:
         from trex.servos import read_parameters, rig_actuator
@@ -111,10 +110,14 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
             raise ConfigError(f"servo_params sets the rig's servos; the genome is for {name!r}")
         servo_model, params = read_parameters(servo_params)
         base = base.with_changes(servo=rig_actuator(servo_model, params))
-    models = [build_spec(apply(base, s), scale=g.scale, name=name) for s in chosen]
-    with ThreadPoolExecutor(workers) as pool:
-        rows = list(pool.map(lambda bs: _episode(bs[0], g, bs[1]), zip(models, chosen,
-                                                                           strict=True)))
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.scenario import build_worlds
+
+    built = build_spec(base, scale=g.scale, name=name)
+    worlds = build_worlds(base, chosen, g.scale, name, g.steps)
+    with PopulationEvaluator(built, g.brain, EpisodeSpec(steps=g.steps), workers) as ev:
+        r = ev.evaluate(g.vector[None], worlds)
+    rows = _rows(r, g.steps, g.scale, chosen)
     k = sum(r["success"] for r in rows)
     arrivals = [r["arrival_time_s"] for r in rows if r["arrival_time_s"] is not None]
     return EvaluationReport(str(genome), name, scenarios_spec, seed, len(rows), k,

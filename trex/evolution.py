@@ -61,12 +61,18 @@ class EvolutionRun:
     """
 
     def __init__(self, out: Path | RunFolder, cfg: RunConfig, joint_names: tuple[str, ...],
-                 evaluate: Callable[[np.ndarray], tuple[np.ndarray, int]], resume: bool):
+                 evaluate: Callable[[np.ndarray, int], tuple[np.ndarray, int]], resume: bool):
         self.folder = out if isinstance(out, RunFolder) else RunFolder(out)
         self.out, self.cfg, self.joint_names = self.folder.path, cfg, joint_names
         self.evaluate = evaluate
         lower, upper = genome_io.bounds()
         self.opt = make_optimizer(cfg, lower, upper)
+        # Scores on scenarios drawn afresh each generation compare only within one: the
+        # elites are scored again each generation, and the best genome is the latest
+        # generation's best, not the luckiest draw of the run (docs/scenarios.md).
+        self.fresh_scenarios = cfg.scenarios != "paper" or cfg.scenarios_per_genome > 1
+        if self.fresh_scenarios and isinstance(self.opt, GeneticAlgorithm):
+            self.opt.rescore_elites = True
         self.history: list[dict] = []
         self.best_genome: np.ndarray | None = None
         self.best_fitness = -math.inf
@@ -86,6 +92,18 @@ class EvolutionRun:
                               f"(--resume) or choose another out folder")
         self.folder.mark_held()
         self.folder.write_config(toml_safe(asdict(self.cfg)))
+        self._seed()
+
+    def _seed(self) -> None:
+        if self.cfg.init_genome is None:
+            return
+        from trex.genomes import read_genome
+
+        g = read_genome(self.cfg.init_genome)
+        if g.model != self.cfg.model:
+            raise ConfigError(f"init_genome {self.cfg.init_genome}: evolved for model "
+                              f"{g.model!r}, this run is {self.cfg.model!r}")
+        self.opt.seed_from(g.vector, self.cfg.init_spread)
 
     def _load(self) -> None:
         if not self.folder.file("config.toml").is_file():
@@ -112,6 +130,7 @@ class EvolutionRun:
         # The folder reruns to what it holds: generations, workers … as this run has them.
         self.folder.write_config(toml_safe(asdict(self.cfg)))
         if cp is None:  # killed before its first generation: start from the beginning
+            self._seed()
             return
         self.history = cp.history
         self.evaluations, self.physics_steps = cp.evaluations, cp.physics_steps
@@ -141,7 +160,7 @@ class EvolutionRun:
         self._t0 = time.perf_counter()
         while len(self.history) < self.cfg.generations:
             genomes, rows = self.opt.ask()
-            fitness, steps = self.evaluate(genomes)
+            fitness, steps = self.evaluate(genomes, len(self.history))
             self.opt.tell(rows, fitness)
             self._record(len(rows), steps)
             self._save()
@@ -153,7 +172,7 @@ class EvolutionRun:
     def _record(self, evaluated: int, steps: int) -> None:
         f = self.opt.fitness
         genome, best = self.opt.best()
-        if best > self.best_fitness or self.best_genome is None:
+        if best > self.best_fitness or self.best_genome is None or self.fresh_scenarios:
             self.best_fitness, self.best_genome = best, genome
         self.evaluations += evaluated
         self.physics_steps += steps
@@ -255,13 +274,25 @@ class EvolveSummary:
         return asdict(self)
 
 
+Evaluation = Callable[[np.ndarray, int], tuple[np.ndarray, int]]
+
+
 def make_evaluation(cfg: RunConfig, address: str | None = None
-                    ) -> tuple[Callable[[np.ndarray], tuple[np.ndarray, int]],
-                               Callable[[], None]]:
-    """(genomes → (selection scores, physics steps), close) on the configured backend."""
+                    ) -> tuple[Evaluation, Callable[[], None]]:
+    """(genomes, generation → (selection scores, physics steps), close) on the configured
+    backend. With scenarios, generation g's K scenarios are drawn from the run's seed and
+    g (trex/scenarios.py, purpose "evolve"): the same for every genome of g, new each g."""
     from sim.objective import step_checked
 
-    Scorer = Callable[[np.ndarray], tuple[np.ndarray, int]]
+    K = cfg.scenarios_per_genome
+    over_scenarios = cfg.scenarios != "paper" or K > 1
+
+    def drawn(generation: int):
+        from trex.scenarios import scenarios
+
+        return scenarios(cfg.scenarios, K, cfg.seed, "evolve", generation)
+
+    Scorer = Callable[[np.ndarray, int], tuple[np.ndarray, int]]
     first: Scorer
     half: Scorer | None
     if cfg.backend == "ray":
@@ -269,12 +300,19 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
 
         remote = RayEvaluation(cfg.model, cfg.scale, cfg.brain, cfg.steps, cfg.early_stop,
                                fall_rule=cfg.fall_rule, objective=cfg.objective,
-                               address=address)
-        first, closers = remote, [remote.close]
-        half = (lambda g: remote(g, substeps_factor=2)) if cfg.step_check else None
+                               address=address, aggregate=cfg.scenario_aggregate)
+
+        def on_ray(genomes: np.ndarray, generation: int, factor: int = 1
+                   ) -> tuple[np.ndarray, int]:
+            chosen = [s.to_dict() for s in drawn(generation)] if over_scenarios else None
+            return remote(genomes, substeps_factor=factor, scenarios=chosen)
+
+        first, closers = on_ray, [remote.close]
+        half = (lambda g, gen: on_ray(g, gen, 2)) if cfg.step_check else None
     else:
         from sim.evaluator import EpisodeSpec, PopulationEvaluator
         from sim.objective import half_step, scores
+        from sim.scenario import build_worlds
         from sim.variants import build_variant
 
         if cfg.servo_params is not None:
@@ -289,16 +327,24 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
                for b in ([built, half_step(built)] if cfg.step_check else [built])]
         closers = [ev.close for ev in evs]
 
-        def first(genomes: np.ndarray) -> tuple[np.ndarray, int]:
-            return scores(evs[0], genomes, cfg.objective)
+        def local(which: int, genomes: np.ndarray, generation: int
+                  ) -> tuple[np.ndarray, int]:
+            worlds = build_worlds(built.morphology, drawn(generation), built.scale,
+                                  built.spec.modelname, cfg.steps, substeps_factor=1 + which
+                                  ) if over_scenarios else None
+            return scores(evs[which], genomes, cfg.objective, worlds, cfg.scenario_aggregate)
 
-        half = (lambda g: scores(evs[1], g, cfg.objective)) if cfg.step_check else None
+        def first(genomes: np.ndarray, generation: int) -> tuple[np.ndarray, int]:
+            return local(0, genomes, generation)
 
-    def evaluate(genomes: np.ndarray) -> tuple[np.ndarray, int]:
-        score, steps = first(genomes)
+        half = (lambda g, gen: local(1, g, gen)) if cfg.step_check else None
+
+    def evaluate(genomes: np.ndarray, generation: int) -> tuple[np.ndarray, int]:
+        score, steps = first(genomes, generation)
         if half is None:
             return score, steps
-        checked, more = step_checked(score, np.asarray(genomes, dtype=float), half)
+        checked, more = step_checked(score, np.asarray(genomes, dtype=float),
+                                     lambda g: half(g, generation))
         return checked, steps + more
 
     def close() -> None:

@@ -22,7 +22,9 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 IDENTITY = ("model", "scale", "optimizer", "population", "steps", "seed", "early_stop",
-            "fall_rule", "objective", "step_check", "servo_params", "ga", "brain")
+            "fall_rule", "objective", "step_check", "servo_params", "scenarios",
+            "scenarios_per_genome", "scenario_aggregate", "init_genome", "init_spread", "ga",
+            "brain")
 
 
 @dataclass
@@ -40,6 +42,16 @@ class RunConfig:
     objective: str = "paper"  # or "gait" (sim/objective.py)
     step_check: bool = False  # the best 20 % scored again at half the timestep, min kept
     servo_params: str | None = None  # model rig: its servos from this parameter file
+    # Evolution over scenarios (issue 15): every genome of a generation faces the same
+    # K scenarios of this set or TOML file, drawn afresh each generation from the seed;
+    # its score is their aggregate (sim/objective.py AGGREGATES).
+    scenarios: str = "paper"
+    scenarios_per_genome: int = 1
+    scenario_aggregate: str = "mean"
+    # Start the population around this genome (±init_spread × the gene bound) instead of
+    # at random: a robust gait grown from a paper one (optimizer rex).
+    init_genome: str | None = None
+    init_spread: float = 0.1
     backend: str = "local"
     ga: dict = field(default_factory=lambda: asdict(GaConfig()))
     brain: dict = field(default_factory=lambda: brain_to_dict(BrainConfig()))
@@ -84,14 +96,16 @@ PRESETS: dict[str, dict] = {
 }
 # (parameter, low, high) for the whole numbers of a configuration.
 LIMITS = (("population", 4, 100_000), ("generations", 1, 1_000_000),
-          ("steps", 1, 10_000_000), ("seed", 0, 2**63 - 1), ("workers", 1, 1024))
+          ("steps", 1, 10_000_000), ("seed", 0, 2**63 - 1), ("workers", 1, 1024),
+          ("scenarios_per_genome", 1, 1000))
 
 
 def _field_types() -> dict[str, type]:
     return {"model": str, "scale": float, "optimizer": str, "population": int,
             "generations": int, "steps": int, "seed": int, "workers": int,
             "early_stop": bool, "fall_rule": str, "objective": str, "step_check": bool,
-            "servo_params": str,
+            "servo_params": str, "scenarios": str, "scenarios_per_genome": int,
+            "scenario_aggregate": str, "init_genome": str, "init_spread": float,
             "backend": str, "ga": dict,
             "brain": dict}
 
@@ -99,7 +113,9 @@ def _field_types() -> dict[str, type]:
 def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     """A RunConfig from plain data (a config.toml, a preset, a notebook's dict), checked
     key by key: an unknown key or a bad value is refused with the key's name."""
+    from sim.objective import AGGREGATES
     from sim.variants import morphology
+    from trex.scenarios import check_spec
 
     at = f"{where}: " if where else ""
     if not isinstance(raw, dict):
@@ -139,6 +155,19 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     if d["servo_params"] is not None and d["backend"] == "ray":
         raise ConfigError(f"{at}servo_params needs the local backend (the file is not sent "
                           f"to Ray workers)")
+    if d["scenario_aggregate"] not in AGGREGATES:
+        raise ConfigError(f"{at}scenario_aggregate must be one of {', '.join(AGGREGATES)}, "
+                          f"got {d['scenario_aggregate']!r}")
+    try:
+        check_spec(d["scenarios"])
+    except TrexError as e:
+        raise ConfigError(f"{at}{e}") from None
+    if d["init_genome"] is not None and d["optimizer"] != "rex":
+        raise ConfigError(f"{at}init_genome seeds the rex population; optimizer is "
+                          f"{d['optimizer']!r}")
+    if not (isinstance(d["init_spread"], int | float) and 0 < d["init_spread"] <= 1):
+        raise ConfigError(f"{at}init_spread must be in (0, 1] (a fraction of the gene bound), "
+                          f"got {d['init_spread']!r}")
     if d["backend"] not in ("local", "ray"):
         raise ConfigError(f"{at}backend must be local or ray, got {d['backend']!r}")
     if "population" in raw.get("ga", {}):

@@ -88,6 +88,19 @@ class GeneticAlgorithm:
             -1, 1, (config.population, self.n))
         self.fitness = np.full(config.population, np.nan)  # NaN: not yet evaluated
         self.generation = 0
+        # Over scenarios drawn afresh each generation, an elite's score belongs to the
+        # scenarios it met: it is scored again with everyone else, never carried over.
+        self.rescore_elites = False
+
+    def seed_from(self, genome: np.ndarray, spread: float) -> None:
+        """Start around a known genome instead (a curriculum: from a paper gait to a robust
+        one): the genome itself, and the rest of the population within ±spread × the gene
+        bound of it, uniformly, clipped to the bounds."""
+        g = np.clip(np.asarray(genome, dtype=float), self.lower, self.upper)
+        half = 0.5 * (self.upper - self.lower)
+        self.population = np.clip(g + spread * half * self.rng.uniform(
+            -1, 1, self.population.shape), self.lower, self.upper)
+        self.population[0] = g
 
     def ask(self) -> tuple[np.ndarray, np.ndarray]:
         """(genomes to evaluate, their row indices); elites already have a fitness.
@@ -123,6 +136,8 @@ class GeneticAlgorithm:
                                      cfg.mutation_per)
         self.population = np.concatenate((self.population[elite], children))
         self.fitness = np.concatenate((self.fitness[elite], np.full(n_children, np.nan)))
+        if self.rescore_elites:
+            self.fitness[:] = np.nan
         self.generation += 1
 
     # Checkpointing: plain arrays and a JSON string, never pickle.

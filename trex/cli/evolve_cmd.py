@@ -14,9 +14,14 @@ FLAGS = {"population": "--population", "generations": "--generations", "steps": 
          "seed": "--seed", "workers": "--workers", "out": "--out", "resume": "--resume",
          "model": "--model", "config": "--config", "fall_rule": "--fall-rule",
          "objective": "--objective", "step_check": "--step-check",
-         "servo_params": "--servo-params"}
+         "servo_params": "--servo-params", "scenarios": "--scenarios",
+         "scenarios_per_genome": "--scenarios-per-genome",
+         "scenario_aggregate": "--scenario-aggregate", "init_genome": "--init",
+         "init_spread": "--init-spread"}
 OVERRIDES = ("model", "population", "generations", "steps", "seed", "workers", "optimizer",
-             "early_stop", "fall_rule", "objective", "step_check", "servo_params", "backend")
+             "early_stop", "fall_rule", "objective", "step_check", "servo_params", "backend",
+             "scenarios", "scenarios_per_genome", "scenario_aggregate", "init_genome",
+             "init_spread")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -53,6 +58,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "the lower score (outcomes that belong to the step lose)")
     p.add_argument("--servo-params", metavar="FILE.json",
                    help="with --model rig: its servos from this parameter file (trex identify)")
+    p.add_argument("--scenarios", metavar="NAME|FILE.toml",
+                   help="evolve over scenarios: paper (default: the one), goals, robust, or a "
+                        "TOML file of [[scenario]] tables (docs/scenarios.md)")
+    p.add_argument("--scenarios-per-genome", type=int, metavar="K",
+                   help="scenarios each genome faces per generation, the same K for all, "
+                        "drawn afresh each generation (default 1)")
+    p.add_argument("--scenario-aggregate", choices=("mean", "mean-std", "worst"),
+                   help="a genome's score over its K scenarios (default mean)")
+    p.add_argument("--init", dest="init_genome", metavar="GENOME.npz",
+                   help="start the population around this genome (rex), e.g. a paper gait "
+                        "to make robust")
+    p.add_argument("--init-spread", type=float, metavar="F",
+                   help="with --init: the others within ±F × the gene bound (default 0.1)")
     p.add_argument("--mutation-rate", type=float, help="boundary mutation rate, [0, 1]")
     p.add_argument("--selection-rate", type=float, help="elite fraction, (0, 1)")
     p.add_argument("--mutation-per", choices=("individual", "gene"))

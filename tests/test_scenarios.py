@@ -1,0 +1,144 @@
+"""Evolution and evaluation over scenarios (issue 15): worlds in one batch, each its own."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.evaluator import EpisodeSpec, PopulationEvaluator
+from sim.scenario import Scenario, World, build_worlds
+from tests.conftest import built
+from trex.genomes import read_genome
+from trex.scenarios import ROBUST, draw, scenarios
+
+STEPS = 150
+
+
+@pytest.fixture(scope="module")
+def biped():
+    g = read_genome("results/biped/best.npz")
+    b = built("biped")
+    with PopulationEvaluator(b, g.brain, EpisodeSpec(steps=STEPS, record=True),
+                             workers=2) as ev:
+        yield g, b, ev
+
+
+def worlds(b, *chosen: Scenario) -> list[World]:
+    return build_worlds(b.morphology, list(chosen), b.scale, "biped", STEPS)
+
+
+def test_evaluation_and_evolution_never_draw_the_same_scenarios():
+    ev = draw("robust", 50, 3, "evaluate")
+    assert ev == draw("robust", 50, 3, "evaluate")
+    evo = [s for g in range(5) for s in draw("robust", 10, 3, "evolve", g)]
+    assert not set(ev) & set(evo)
+    assert draw("robust", 4, 3, "evolve", 0) != draw("robust", 4, 3, "evolve", 1)
+    for s in ev:
+        for key, (lo, hi) in ROBUST.items():
+            assert lo <= getattr(s, key) <= hi, key
+
+
+def test_a_file_cycles_through_its_scenarios_in_evolution(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("".join(f"[[scenario]]\nbearing_deg = {b}.0\n\n" for b in (0, 10, 20)))
+    bearings = [[s.bearing_deg for s in scenarios(str(path), 2, 0, "evolve", g)]
+                for g in range(3)]
+    assert bearings == [[0, 10], [20, 0], [10, 20]]
+    assert len(scenarios(str(path), 2, 0, "evaluate")) == 3  # evaluation runs them all
+
+
+def test_the_nominal_world_is_the_evaluator_s_own_bit_for_bit(biped):
+    g, b, ev = biped
+    alone = ev.evaluate(g.vector[None])
+    inside = ev.evaluate(g.vector[None], worlds(b, Scenario()))
+    assert alone.fitness[0] == inside.fitness[0]
+    assert alone.gait.foot_slip_m.tolist() == inside.gait.foot_slip_m.tolist()
+
+
+def test_different_bodies_in_one_batch_run_as_they_would_alone(biped):
+    g, b, ev = biped
+    chosen = (Scenario(torso_mass_scale=1.2, ground_friction=0.6, seed=1),
+              Scenario(bearing_deg=30.0, eye_angle_noise_deg=3.0, delay_ticks=2, seed=2),
+              Scenario(actuator_scale=0.8, joint_friction=0.02, start_heading_deg=10.0,
+                       push_time_s=1.0, push_speed_m_s=0.3, seed=3))
+    together = ev.evaluate(np.repeat(g.vector[None], 2, axis=0), worlds(b, *chosen))
+    assert together.fitness.shape == (6,)
+    for k, s in enumerate(chosen):
+        alone = ev.evaluate(g.vector[None], worlds(b, s))
+        assert together.fitness[k] == together.fitness[3 + k] == alone.fitness[0]
+    assert len(set(together.fitness[:3].tolist())) == 3
+
+
+def test_a_heavier_body_is_weighed_as_such(biped):
+    g, b, ev = biped
+    w = worlds(b, Scenario(), Scenario(torso_mass_scale=1.2))
+    m = b.morphology
+    assert w[1].weight_n - w[0].weight_n == pytest.approx(0.2 * m.torso_mass * 9.81, rel=1e-3)
+    r = ev.evaluate(g.vector[None], w)
+    # the standing load is about one body weight in each world: impulse ÷ (weight × time)
+    support = r.contacts.vertical_impulse_n_s.sum(axis=1) / (
+        np.array([x.weight_n for x in w]) * STEPS / 60)
+    assert support == pytest.approx([1.0, 1.0], abs=0.05)
+
+
+def test_a_delay_holds_the_targets_back_by_its_ticks(biped):
+    g, b, ev = biped
+    ev.evaluate(g.vector[None], worlds(b, Scenario(), Scenario(delay_ticks=2)))
+    applied = ev.last_recording.targets  # (T, 2, nu)
+    np.testing.assert_array_equal(applied[:2, 1], np.tile(ev.stance, (2, 1)))
+    np.testing.assert_array_equal(applied[2, 1], applied[0, 0])
+
+
+def test_a_push_changes_the_body_s_speed_at_its_tick(biped):
+    g, b, ev = biped
+    push = Scenario(push_time_s=1.0, push_speed_m_s=0.5, push_direction_deg=90.0)
+    ev.evaluate(g.vector[None], worlds(b, Scenario(), push))
+    qv = ev._qvel.start
+    s = ev.last_recording.states  # tick t + 1's state: after the push at tick t
+    vy = s[:, :, qv + 1]
+    t = 60
+    assert abs(vy[t, 1] - vy[t, 0]) < 1e-9  # the same until the push
+    assert vy[t + 1, 1] - vy[t + 1, 0] == pytest.approx(0.5, abs=0.15)
+
+
+def test_noise_reaches_the_controller_not_the_score(biped):
+    g, b, ev = biped
+    noisy = Scenario(eye_distance_noise=0.05, joint_noise_deg=0.5, seed=4)
+    w = worlds(b, Scenario(), noisy, noisy)
+    r = ev.evaluate(g.vector[None], w)
+    assert r.fitness[1] == r.fitness[2] != r.fitness[0]  # one seed, one realisation
+    other = ev.evaluate(g.vector[None], worlds(b, Scenario(eye_distance_noise=0.05,
+                                                           joint_noise_deg=0.5, seed=5)))
+    assert other.fitness[0] != r.fitness[1]
+
+
+def test_a_start_heading_turns_the_body_about_the_vertical():
+    b = built("biped")
+    w = World.of(b, Scenario(start_heading_deg=30.0), STEPS)
+    from sim.readout import SensorLayout
+
+    layout = SensorLayout.of(b.model, b.joint_names, b.destination)
+    d = w.sensor0[layout.slices["eyes_dir"]].reshape(2, 3).mean(axis=0)
+    assert np.degrees(np.arctan2(d[1], d[0])) == pytest.approx(30.0, abs=0.5)
+
+
+def test_evolution_over_scenarios_resumes_to_the_same_run(tmp_path):
+    import trex
+    from trex.run_folder import RunFolder
+
+    cfg = {"model": "biped", "population": 6, "steps": 60, "workers": 2, "seed": 5,
+           "scenarios": "robust", "scenarios_per_genome": 2, "step_check": True,
+           "init_genome": "results/biped/best.npz"}
+    trex.evolve({**cfg, "generations": 3}, out=tmp_path / "a")
+    trex.evolve({**cfg, "generations": 1}, out=tmp_path / "b")
+    trex.evolve({**cfg, "generations": 3}, out=tmp_path / "b", resume=True)
+
+    def history(p):
+        return [{k: v for k, v in h.items() if k != "wall_s"}
+                for h in RunFolder(p).read_checkpoint(6, "rex").history]
+
+    assert history(tmp_path / "a") == history(tmp_path / "b")
+    h = history(tmp_path / "a")
+    assert h[0]["physics_steps"] > 0
+    # elites are scored again on each generation's scenarios: 6 evaluations a generation
+    assert [r["evaluations"] for r in h] == [6, 12, 18]
