@@ -1,6 +1,11 @@
 """Benchmark the population evaluator against raw MuJoCo and a per-individual loop.
 
     python bench/evaluator.py [--population 200] [--steps 600] [--workers 2]
+    python bench/evaluator.py --scenarios robust --per-genome 4   # different bodies
+
+With --scenarios, the population is P/K genomes each on the same K scenarios of the set
+(issue 15): K different bodies, grounds and destinations in one batch, and the raw
+baseline steps those very models, row for row.
 
 All three run the tail-support model in one process, side by side:
 
@@ -47,34 +52,48 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--loop-individuals", type=int, default=10)
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--scenarios", help="a scenario set (goals, robust): K bodies in a batch")
+    ap.add_argument("--per-genome", type=int, default=4, help="K, with --scenarios")
     args = ap.parse_args()
     built = build_variant("tail")
-    genomes = np.random.default_rng(0).uniform(-2, 2, (args.population, N_GENES))
+    K = args.per_genome if args.scenarios else 1
+    genomes = np.random.default_rng(0).uniform(-2, 2, (args.population // K, N_GENES))
+    worlds = None
+    if args.scenarios:
+        from sim.scenario import build_worlds
+        from trex.scenarios import draw
+
+        worlds = build_worlds(built.morphology, draw(args.scenarios, K, 0, "evolve"), 1.0,
+                              "tail", args.steps)
     rss0 = peak_rss_mb()
 
     # Record the controls the evaluator sends, for the raw baseline to replay.
     with PopulationEvaluator(built, BrainConfig(), EpisodeSpec(steps=args.steps, record=True),
                              workers=args.workers) as ev_rec:
-        ev_rec.evaluate(genomes)
+        ev_rec.evaluate(genomes, worlds)
         controls = ev_rec.last_recording.targets  # (T, P, nu)
-        state0, nsub = ev_rec._state0, ev_rec.substeps
-    m, P = built.model, args.population
+        nsub = ev_rec.substeps
+    P = len(genomes) * K
+    models = [w.built.model for w in worlds] * len(genomes) if worlds else [built.model] * P
+    state0 = (np.stack([w.state0 for w in worlds] * len(genomes)) if worlds
+              else np.tile(ev_rec._state0, (P, 1)))
+    m = built.model
     datas = [mujoco.MjData(m) for _ in range(args.workers)]
     chunk = 60  # ticks per raw rollout call (1 s)
 
     def run_evaluator(ev: PopulationEvaluator) -> float:
         t = time.perf_counter()
-        steps = ev.evaluate(genomes).physics_steps
+        steps = ev.evaluate(genomes, worlds).physics_steps
         return steps / (time.perf_counter() - t)
 
     def run_raw(r: rollout.Rollout) -> float:
-        state = np.tile(state0, (P, 1))
+        state = state0.copy()
         out = np.empty((P, chunk * nsub, state.shape[1]))
         t = time.perf_counter()
         for start in range(0, args.steps, chunk):
             n = min(chunk, args.steps - start)
             ctrl = np.repeat(controls[start:start + n].transpose(1, 0, 2), nsub, axis=1)
-            r.rollout([m] * P, datas, state, ctrl, nstep=n * nsub, state=out[:, : n * nsub],
+            r.rollout(models, datas, state, ctrl, nstep=n * nsub, state=out[:, : n * nsub],
                       skip_checks=True)
             state = out[:, n * nsub - 1].copy()
         return P * args.steps * nsub / (time.perf_counter() - t)
@@ -95,7 +114,7 @@ def main() -> None:
     from sim.single_body import SingleBody
 
     world = SimWorld(built)
-    k = min(args.loop_individuals, P)
+    k = min(args.loop_individuals, len(genomes))
     t = time.perf_counter()
     for i in range(k):
         world.reset()
@@ -105,7 +124,7 @@ def main() -> None:
 
     loop_rate = steps_loop / t_loop
     res = {
-        "population": P, "steps": args.steps, "workers": args.workers, "rounds": args.rounds,
+        "population": P, "scenarios": args.scenarios, "per_genome": K, "steps": args.steps, "workers": args.workers, "rounds": args.rounds,
         "evaluator_steps_per_s": float(np.median(evals)),
         "raw_mujoco_steps_per_s": float(np.median(raws)),
         "python_loop_steps_per_s": loop_rate,

@@ -81,3 +81,10 @@ def test_evaluate_a_rig_genome_on_a_servo_parameter_file(tmp_path, capsys):
     # the defaults are the rig's own (sim/ holds them to 6 significant digits)
     assert a.rows[0]["fitness"] == pytest.approx(b.rows[0]["fitness"], rel=1e-5)
     assert main(["evaluate", "results/biped/best.npz", "--servo-params", str(servo)]) == 2
+    capsys.readouterr()
+    png = tmp_path / "paths.png"
+    assert main(["evaluate", str(g), "--scenarios", "goals", "--episodes", "3", "--plot",
+                 str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["evaluate", str(g), "--plot", str(tmp_path / "paths.jpg")]) == 2
+    assert "--plot" in capsys.readouterr().err

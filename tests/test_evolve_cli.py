@@ -151,16 +151,28 @@ def test_ray_backend_matches_local(tmp_path):
     from sim.ray_backend import RayEvaluation
     from tests.conftest import built
 
+    from sim.objective import scores
+    from sim.scenario import build_worlds
+    from trex.scenarios import draw
+
     genomes = np.random.default_rng(3).uniform(-2, 2, (6, genome_io.N_GENES))
-    with PopulationEvaluator(built("tail"), BrainConfig(), EpisodeSpec(steps=90)) as ev:
+    b = built("tail")
+    chosen = draw("robust", 2, 0, "evolve", 4)
+    with PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=90)) as ev:
         local = ev.evaluate(genomes)
+        over = scores(ev, genomes, "paper", build_worlds(b.morphology, chosen, 1.0, "tail", 90),
+                      "mean-std")
     try:
-        remote = RayEvaluation("tail", 1.0, brain_to_dict(BrainConfig()), 90, False, num_cpus=2)
+        remote = RayEvaluation("tail", 1.0, brain_to_dict(BrainConfig()), 90, False, num_cpus=2,
+                               aggregate="mean-std")
         fitness, steps = remote(genomes)
+        remote_over = remote(genomes, scenarios=[s.to_dict() for s in chosen])
     finally:
         ray.shutdown()
     np.testing.assert_array_equal(fitness, local.fitness)
     assert steps == local.physics_steps
+    np.testing.assert_array_equal(remote_over[0], over[0])  # scenarios: the same scores
+    assert remote_over[1] == over[1]
 
 
 def test_replay_renders_headless_without_mujoco_gl_set(tmp_path):

@@ -79,11 +79,12 @@ def _rows(r, steps: int, scale: float, chosen: list[Scenario]) -> list[dict[str,
 
 def evaluate(genome: str | os.PathLike[str], model: str | None = None,
              scenarios_spec: str = "paper", episodes: int = 100, seed: int = 0,
-             workers: int = 2, servo_params: str | os.PathLike[str] | None = None
-             ) -> EvaluationReport:
+             workers: int = 2, servo_params: str | os.PathLike[str] | None = None,
+             plot: str | os.PathLike[str] | None = None) -> EvaluationReport:
     """Run `genome` on `episodes` scenarios of `scenarios_spec` (a set name or a TOML file)
     drawn with `seed`; the success rate and one row per scenario. `servo_params` (a rig
-    genome): the rig's servos from that parameter file."""
+    genome): the rig's servos from that parameter file. `plot`: a PNG of the first 20
+    episodes' paths seen from above (trex/path_plot.py)."""
     from sim.builder import build_spec
     from sim.variants import morphology
 
@@ -101,6 +102,8 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
                           f"{episodes!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 64:
         raise ConfigError(f"workers must be a whole number from 1 to 64, got {workers!r}")
+    if plot is not None and not str(plot).lower().endswith(".png"):
+        raise ConfigError(f"plot {plot}: give a .png file name")
     chosen = scenarios(scenarios_spec, episodes, seed, "evaluate")
     base = morphology(name)
     if servo_params is not None:
@@ -118,8 +121,31 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
     with PopulationEvaluator(built, g.brain, EpisodeSpec(steps=g.steps), workers) as ev:
         r = ev.evaluate(g.vector[None], worlds)
     rows = _rows(r, g.steps, g.scale, chosen)
+    if plot is not None:
+        _plot(built, g, worlds, rows, f"{name}: {scenarios_spec} scenarios, seed {seed}", plot,
+              workers)
     k = sum(r["success"] for r in rows)
     arrivals = [r["arrival_time_s"] for r in rows if r["arrival_time_s"] is not None]
     return EvaluationReport(str(genome), name, scenarios_spec, seed, len(rows), k,
                             k / len(rows), wilson(k, len(rows)),
                             float(np.median(arrivals)) if arrivals else None, rows)
+
+
+def _plot(built, g, worlds, rows, title: str, out, workers: int) -> None:
+    """The first MAX_PATHS episodes again, recorded, drawn from above."""
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.readout import SensorLayout
+    from trex.path_plot import MAX_PATHS, plot_paths
+
+    n = min(MAX_PATHS, len(worlds))
+    with PopulationEvaluator(built, g.brain, EpisodeSpec(steps=g.steps, record=True),
+                             workers) as ev:
+        ev.evaluate(g.vector[None], worlds[:n])
+        sd = ev.last_recording.sensordata  # (T + 1, n, nsd)
+    torso = SensorLayout.of(built.model, built.joint_names, built.destination).slices[
+        "torso_pos"]
+    paths = [sd[:, i, torso][:, :2] for i in range(n)]
+    paths = [p[np.all(np.isfinite(p), axis=1)] for p in paths]
+    goals = np.array([w.built.destination[:2] for w in worlds[:n]])
+    plot_paths(paths, goals, [r["success"] for r in rows[:n]], [r["fell"] for r in rows[:n]],
+               ARRIVAL_M * built.scale, title, out)

@@ -99,11 +99,8 @@ class EvolutionRun:
             return
         from trex.genomes import read_genome
 
-        g = read_genome(self.cfg.init_genome)
-        if g.model != self.cfg.model:
-            raise ConfigError(f"init_genome {self.cfg.init_genome}: evolved for model "
-                              f"{g.model!r}, this run is {self.cfg.model!r}")
-        self.opt.seed_from(g.vector, self.cfg.init_spread)
+        # config_from_dict checked the file and its model
+        self.opt.seed_from(read_genome(self.cfg.init_genome).vector, self.cfg.init_spread)
 
     def _load(self) -> None:
         if not self.folder.file("config.toml").is_file():

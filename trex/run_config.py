@@ -165,6 +165,16 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     if d["init_genome"] is not None and d["optimizer"] != "rex":
         raise ConfigError(f"{at}init_genome seeds the rex population; optimizer is "
                           f"{d['optimizer']!r}")
+    if d["init_genome"] is not None:
+        from trex.genomes import read_genome
+
+        try:
+            g = read_genome(d["init_genome"])
+        except TrexError as e:
+            raise ConfigError(f"{at}init_genome: {e}") from None
+        if g.model != d["model"]:
+            raise ConfigError(f"{at}init_genome {d['init_genome']}: evolved for model "
+                              f"{g.model!r}, this run is {d['model']!r}")
     if not (isinstance(d["init_spread"], int | float) and 0 < d["init_spread"] <= 1):
         raise ConfigError(f"{at}init_spread must be in (0, 1] (a fraction of the gene bound), "
                           f"got {d['init_spread']!r}")

@@ -6,7 +6,8 @@ import argparse
 import json
 
 FLAGS = {"episodes": "--episodes", "seed": "--seed", "workers": "--workers",
-         "scenarios": "--scenarios", "model": "--model", "servo_params": "--servo-params"}
+         "scenarios": "--scenarios", "model": "--model", "servo_params": "--servo-params",
+         "plot": "--plot"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,6 +23,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=2, help="scenarios at a time (default 2)")
     p.add_argument("--servo-params", metavar="FILE.json",
                    help="a rig genome: the rig's servos from this parameter file")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="the first 20 episodes' paths seen from above (steering at a glance)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run)
 
@@ -31,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     r = evaluate(args.genome, model=args.model, scenarios_spec=args.scenarios,
                  episodes=args.episodes, seed=args.seed, workers=args.workers,
-                 servo_params=args.servo_params)
+                 servo_params=args.servo_params, plot=args.plot)
     if args.json:
         print(json.dumps(r.to_dict()))
         return 0
