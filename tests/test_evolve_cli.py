@@ -148,11 +148,10 @@ def test_ray_backend_matches_local(tmp_path):
 
     from controller.brain import BrainConfig, brain_to_dict
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
-    from sim.ray_backend import RayEvaluation
-    from tests.conftest import built
-
     from sim.objective import scores
+    from sim.ray_backend import RayEvaluation
     from sim.scenario import build_worlds
+    from tests.conftest import built
     from trex.scenarios import draw
 
     genomes = np.random.default_rng(3).uniform(-2, 2, (6, genome_io.N_GENES))
