@@ -124,7 +124,8 @@ def main() -> None:
 
     loop_rate = steps_loop / t_loop
     res = {
-        "population": P, "scenarios": args.scenarios, "per_genome": K, "steps": args.steps, "workers": args.workers, "rounds": args.rounds,
+        "population": P, "scenarios": args.scenarios, "per_genome": K,
+        "steps": args.steps, "workers": args.workers, "rounds": args.rounds,
         "evaluator_steps_per_s": float(np.median(evals)),
         "raw_mujoco_steps_per_s": float(np.median(raws)),
         "python_loop_steps_per_s": loop_rate,

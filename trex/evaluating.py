@@ -141,7 +141,9 @@ def _plot(built, g, worlds, rows, title: str, out, workers: int) -> None:
     with PopulationEvaluator(built, g.brain, EpisodeSpec(steps=g.steps, record=True),
                              workers) as ev:
         ev.evaluate(g.vector[None], worlds[:n])
-        sd = ev.last_recording.sensordata  # (T + 1, n, nsd)
+        rec = ev.last_recording
+        assert rec is not None  # record=True
+        sd = rec.sensordata  # (T + 1, n, nsd)
     torso = SensorLayout.of(built.model, built.joint_names, built.destination).slices[
         "torso_pos"]
     paths = [sd[:, i, torso][:, :2] for i in range(n)]
