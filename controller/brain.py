@@ -53,8 +53,9 @@ DEFAULT_OUTPUTS: tuple[str, ...] = ("u_left", "u_right", "rate_scale", "hip_offs
 BOUNDS: dict[str, tuple[float, float]] = {
     "t_r": (0, 1e3), "t_a": (0, 1e3), "a": (0, 100), "c": (0, 100),
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
-    "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4)}
-POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m")
+    "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
+    "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100)}
+POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m")
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,12 @@ class BrainConfig:
     ramp_s: float = 1.0
     dt: float = CONTROL_DT
     distance_scale_m: float = DISTANCE_NORM_M  # the start distance; 15·scale on the rig
+    # The arrival reflex (docs/controller.md, "Stopping"): the tonic drive of every neuron
+    # × clip((d − stop_radius) / stop_ramp, 0, 1), d the nearer eye's ground distance to
+    # the destination, full-size metres (× distance_scale_m / 15 on the rig). 0 = off: the
+    # paper's brain, and every genome evolved before it.
+    stop_radius_m: float = 0.0
+    stop_ramp_m: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -267,6 +274,16 @@ class Controller:
             self.tick(body, joint_positions)
         return self.tick(body, joint_positions)
 
+    def _arrival_gate(self, body: BodyState, geometry: EyeGeometry) -> np.ndarray:
+        """(P,): 1 far from the destination, falling to 0 inside the stop radius."""
+        k = self.config.distance_scale_m / DISTANCE_NORM_M
+        dz = np.reshape(body.eye_pos, (self.population, 2, 3))[..., 2] - np.reshape(
+            body.destination, (self.population, 3))[:, None, 2]
+        d = np.sqrt(np.maximum(np.reshape(geometry.distance, (self.population, 2)) ** 2
+                               - dz * dz, 0.0)).min(axis=1)
+        gate = (d - self.config.stop_radius_m * k) / (self.config.stop_ramp_m * k)
+        return np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)
+
     def tick(self, body: BodyState, joint_positions: np.ndarray,
              geometry: EyeGeometry | None = None) -> np.ndarray:
         """One 1/60 s control tick: body state and joint angles in, joint targets out.
@@ -285,6 +302,8 @@ class Controller:
         pt = np.matmul(self._derive_t, self._ann_out, out=f[4:])  # parameters and the 1
         p = pt.T
         self.parameters = p[:P, : len(_COLUMNS)]
+        if self.config.stop_radius_m:
+            pt[:4, :P] *= self._arrival_gate(body, geometry)
         fb: float | np.ndarray = 0.0
         if self.config.feedback_gain:
             # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.

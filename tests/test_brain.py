@@ -216,3 +216,22 @@ def test_targets_always_finite_and_inside_limits(g, eyes, dirs, q, scalars, tick
             t = c.tick(body, q)
     assert np.all(np.isfinite(t))
     assert np.all(t >= LIMITS.lower) and np.all(t <= LIMITS.upper)
+
+
+def test_the_arrival_reflex_stills_the_legs_at_the_goal_and_nowhere_else():
+    g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
+    off, on = _controller(g), _controller(g, BrainConfig(stop_radius_m=1.0, stop_ramp_m=1.0))
+    far = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    for _ in range(240):  # 15 m away: bit for bit the paper's brain
+        np.testing.assert_array_equal(on.tick(far, STANCE), off.tick(far, STANCE))
+    # eyes 0.8 m (ground distance) from the goal, 4 m up: inside the radius
+    at = body_state([[14.2, 0.3, 4], [14.2, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    still = np.array([on.tick(at, STANCE) for _ in range(240)])[-60:]
+    moving = np.array([off.tick(at, STANCE) for _ in range(240)])[-60:]
+    assert np.ptp(still, axis=0).max() < 1e-3 < np.ptp(moving, axis=0).max()
+    # the legs come to rest at the stance (plus the ANN's hip offset), not anywhere
+    offset = on.parameter("hip_offset")[0]
+    np.testing.assert_allclose(still[-1, 0, [1, 4]], STANCE[[1, 4]], atol=1e-3)
+    np.testing.assert_allclose(still[-1, 0, [0, 3]], STANCE[[0, 3]] + offset, atol=1e-3)
+    with pytest.raises(ConfigError, match="stop_ramp_m"):
+        BrainConfig(stop_ramp_m=0.0)
