@@ -114,3 +114,21 @@ def test_cmaes_improves_and_replays_its_state():
     replayed = CmaEs(16, lo, hi, seed=3)
     replayed.restore(state)
     np.testing.assert_array_equal(replayed.ask()[0], following)
+
+
+def test_a_seeded_population_starts_around_its_genome_and_rescores_elites_on_request():
+    lo, hi = np.full(5, -4.0), np.full(5, 4.0)
+    ga = GeneticAlgorithm(GaConfig(population=20), lo, hi, seed=2)
+    g = np.array([3.9, -3.9, 0.0, 1.0, -1.0])
+    ga.seed_from(g, 0.05)
+    np.testing.assert_array_equal(ga.population[0], g)
+    assert np.abs(ga.population - g).max() <= 0.05 * 4.0 + 1e-12
+    assert ga.population.max() <= 4.0 and ga.population.min() >= -4.0
+    genomes, rows = ga.ask()
+    ga.tell(rows, -np.abs(genomes).sum(axis=1))
+    _, kept = ga.ask()
+    assert len(kept) < 20  # elites keep their scores by default
+    ga.rescore_elites = True
+    ga.tell(kept, np.zeros(len(kept)))
+    _, again = ga.ask()
+    assert len(again) == 20  # over fresh scenarios every individual is scored again
