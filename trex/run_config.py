@@ -172,9 +172,14 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
             g = read_genome(d["init_genome"])
         except TrexError as e:
             raise ConfigError(f"{at}init_genome: {e}") from None
-        if g.model != d["model"]:
+        from sim.builder import joint_names
+
+        # Another model with the same joints may seed a run (the tail gait seeds the rig,
+        # its 1:20 copy); the genome is only a starting point, the run's brain rules.
+        if g.model != d["model"] and list(g.meta.joint_names) != list(
+                joint_names(morphology(d["model"]))):
             raise ConfigError(f"{at}init_genome {d['init_genome']}: evolved for model "
-                              f"{g.model!r}, this run is {d['model']!r}")
+                              f"{g.model!r}, whose joints are not model {d['model']!r}'s")
     if not (isinstance(d["init_spread"], int | float) and 0 < d["init_spread"] <= 1):
         raise ConfigError(f"{at}init_spread must be in (0, 1] (a fraction of the gene bound), "
                           f"got {d['init_spread']!r}")
