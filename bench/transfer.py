@@ -1,11 +1,15 @@
 """How much of a full-size gait survives on the 1:20 servo rig (issue 8).
 
-    python bench/transfer.py results/tail/best.npz
+    python bench/transfer.py results/tail/best.npz [--scenarios robust --episodes 100]
 
 Evaluates the genome on the full-size tail model for its 50 s episode, and on the rig model
 with the Froude-adapted controller (CPG rates × √20, distances × 1/20) for the same number
 of gait cycles (50 s × √(1/20) = 11.2 s of rig time). Distances are compared in body
 lengths (divided by the model's scale).
+
+With --scenarios (issue 15, item 7), also the success rate on held-out scenarios of that
+set at both sizes (`trex evaluate`'s rule and seed; the rig's scenarios scale with it):
+how much of a robust gait's robustness survives the trip to the rig.
 """
 
 from __future__ import annotations
@@ -23,7 +27,15 @@ from trex.genomes import read_genome
 
 
 def main() -> None:
-    path = sys.argv[1] if len(sys.argv) > 1 else "results/tail/best.npz"
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("genome", nargs="?", default="results/tail/best.npz")
+    ap.add_argument("--scenarios", help="a scenario set or file: success at both sizes")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=1_000_003)
+    args = ap.parse_args()
+    path = args.genome
     g = read_genome(path)
     vec, brain, steps = g.vector, g.brain, g.steps
     full_model = build_variant(g.model)
@@ -43,6 +55,19 @@ def main() -> None:
         "full_in_band": full["in_band_fraction"], "rig_in_band": rig["in_band_fraction"],
         "full_fell": full["fell"], "rig_fell": rig["fell"],
     }
+    if args.scenarios:
+        from trex.evaluating import episodes_on, summarise
+        from trex.scenarios import scenarios
+
+        chosen = scenarios(args.scenarios, args.episodes, args.seed, "evaluate")
+        for label, model, b, n in (("full", full_model, brain, steps),
+                                   ("rig", rig_model, adapt_brain(brain, 1.0, s), rig_steps)):
+            rep = summarise(path, label, args.scenarios, args.seed,
+                            episodes_on(model, vec, b, n, chosen)[1])
+            out[f"{label}_success_rate"] = rep.success_rate
+            out[f"{label}_success_interval_95"] = list(rep.success_interval_95)
+            out[f"{label}_fell"] = sum(r["fell"] for r in rep.rows)
+        out["scenarios"], out["episodes"], out["seed"] = args.scenarios, len(chosen), args.seed
     print(json.dumps(out, indent=2))
 
 

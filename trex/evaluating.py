@@ -113,21 +113,33 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
             raise ConfigError(f"servo_params sets the rig's servos; the genome is for {name!r}")
         servo_model, params = read_parameters(servo_params)
         base = base.with_changes(servo=rig_actuator(servo_model, params))
-    from sim.evaluator import EpisodeSpec, PopulationEvaluator
-    from sim.scenario import build_worlds
-
     built = build_spec(base, scale=g.scale, name=name)
-    worlds = build_worlds(base, chosen, g.scale, name, g.steps)
-    with PopulationEvaluator(built, g.brain, EpisodeSpec(steps=g.steps), workers) as ev:
-        r = ev.evaluate(g.vector[None], worlds)
-    rows = _rows(r, g.steps, g.scale, chosen)
+    worlds, rows = episodes_on(built, g.vector, g.brain, g.steps, chosen, workers)
     if plot is not None:
         _plot(built, g, worlds, rows, f"{name}: {scenarios_spec} scenarios, seed {seed}", plot,
               workers)
+    return summarise(str(genome), name, scenarios_spec, seed, rows)
+
+
+def episodes_on(built, vector: np.ndarray, brain, steps: int, chosen: list[Scenario],
+                workers: int = 2) -> tuple[list, list[dict[str, Any]]]:
+    """One genome (`vector`, driven by `brain`) on each scenario, on `built`'s body plan:
+    the worlds and one row per scenario (its parameters, figures and success)."""
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.scenario import build_worlds
+
+    worlds = build_worlds(built.morphology, chosen, built.scale, built.spec.modelname, steps)
+    with PopulationEvaluator(built, brain, EpisodeSpec(steps=steps), workers) as ev:
+        r = ev.evaluate(np.asarray(vector)[None], worlds)
+    return worlds, _rows(r, steps, built.scale, chosen)
+
+
+def summarise(genome: str, model: str, spec: str, seed: int, rows: list[dict[str, Any]]
+              ) -> EvaluationReport:
     k = sum(r["success"] for r in rows)
     arrivals = [r["arrival_time_s"] for r in rows if r["arrival_time_s"] is not None]
-    return EvaluationReport(str(genome), name, scenarios_spec, seed, len(rows), k,
-                            k / len(rows), wilson(k, len(rows)),
+    return EvaluationReport(genome, model, spec, seed, len(rows), k, k / len(rows),
+                            wilson(k, len(rows)),
                             float(np.median(arrivals)) if arrivals else None, rows)
 
 
