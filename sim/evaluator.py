@@ -173,18 +173,16 @@ class PopulationEvaluator:
                          np.zeros((population, 2)))
         for w in worlds:
             wm = w.built.model
-            if (wm.nq, wm.nv, wm.nu, wm.na, wm.nsensordata) != (m.nq, m.nv, m.nu, m.na,
-                                                                m.nsensordata):
-                raise ValueError("every world must be the evaluator's body plan")
+            if (wm.nq, wm.nv, wm.nu, wm.na, wm.nsensordata, wm.opt.timestep) != (
+                    m.nq, m.nv, m.nu, m.na, m.nsensordata, m.opt.timestep):
+                raise ValueError("every world must be the evaluator's body plan and step")
         k = np.tile(np.arange(len(worlds)), population)
-        noisy = [w.senses for w in worlds if w.senses is not None]
         senses = None
-        if noisy:
-            steps = self.episode.steps
-            zero = np.zeros((steps, 12))
+        if any(w.senses is not None for w in worlds):
+            zero = np.zeros((self.episode.steps, 12))
             table = np.stack([np.hstack(w.senses) if w.senses is not None else zero
-                              for w in worlds])  # (K, T, 12)
-            senses = table[k]
+                              for w in worlds])  # (K, T, 12): shared, gathered per tick
+            senses = _Senses(table, k)
         pick = lambda f: np.stack([np.asarray(f(w)) for w in worlds])[k]  # noqa: E731
         return _Rows([worlds[i].built.model for i in k], pick(lambda w: w.state0),
                      pick(lambda w: w.sensor0), pick(lambda w: w.built.destination),
@@ -200,13 +198,28 @@ class _Rows(NamedTuple):
     sensor0: np.ndarray  # (n, nsensordata)
     destination: np.ndarray  # (n, 3)
     weight_n: np.ndarray  # (n,)
-    senses: np.ndarray | None  # (n, T, 12): eye distance ×, eye angle, attitude, joints
+    senses: _Senses | None  # eye distance ×, eye angle, attitude, joints
     delay: np.ndarray  # (n,) ticks
     push_tick: np.ndarray  # (n,), -1 for none
     push_velocity: np.ndarray  # (n, 2)
 
     def part(self, a: int, b: int) -> _Rows:
-        return _Rows(*(None if v is None else v[a:b] for v in self))
+        return _Rows(*(None if v is None else v.part(a, b) if isinstance(v, _Senses)
+                       else v[a:b] for v in self))
+
+
+@dataclass(frozen=True)
+class _Senses:
+    """Each world's noise table, shared, and each row's world: (K, T, 12) and (n,)."""
+
+    table: np.ndarray
+    world: np.ndarray
+
+    def part(self, a: int, b: int) -> _Senses:
+        return _Senses(self.table, self.world[a:b])
+
+    def at(self, tick: int) -> np.ndarray:
+        return self.table[self.world, tick]  # (n, 12)
 
 
 def _merge(parts: list[EpisodeResult]) -> EpisodeResult:
@@ -299,7 +312,7 @@ class _Lane:
             if senses is None:
                 targets = ctl.tick(body, sd[:, qpos], geometry)
             else:
-                targets = ctl.tick(*_sensed(body, sd[:, qpos], geometry, senses[:, t]))
+                targets = ctl.tick(*_sensed(body, sd[:, qpos], geometry, senses.at(t)))
             if delayed:
                 past[t % 3] = targets
                 targets = past[(t - world.delay) % 3, everyone]
@@ -376,7 +389,10 @@ def _sensed(body: BodyState, q: np.ndarray, geometry: EyeGeometry, noise: np.nda
             ) -> tuple[BodyState, np.ndarray, EyeGeometry]:
     """What the controller reads through noisy senses (noise: (n, 12), sim/scenario.py's
     channels); eq. (5) and the fall rule keep the truth."""
-    seen = EyeGeometry(geometry.distance * (1.0 + noise[:, 0:2]),
-                       geometry.angle + noise[:, 2:4])
+    angle = geometry.angle + noise[:, 2:4]
+    past = np.abs(angle) > np.pi  # pushed over ±π by the noise: wrapped back
+    if past.any():
+        angle = np.where(past, np.angle(np.exp(1j * angle)), angle)
+    seen = EyeGeometry(np.maximum(geometry.distance * (1.0 + noise[:, 0:2]), 0.0), angle)
     return (body._replace(pitch=body.pitch + noise[:, 4], roll=body.roll + noise[:, 5]),
             q + noise[:, 6:12], seen)

@@ -22,14 +22,13 @@ def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_sto
     from sim.scenario import Scenario, build_worlds
     from sim.variants import build_variant
 
-    built = build_variant(model, scale=scale)
-    if substeps_factor == 2:
-        built = half_step(built)
+    nominal = build_variant(model, scale=scale)
+    built = half_step(nominal) if substeps_factor == 2 else nominal
     with PopulationEvaluator(built, brain_from_dict(brain),
                              EpisodeSpec(steps=steps, early_stop=early_stop,
                                          fall_rule=fall_rule), workers=1) as ev:
-        worlds = None if scenarios is None else build_worlds(
-            built.morphology, [Scenario(**d) for d in scenarios], built.scale,
+        worlds = None if scenarios is None else build_worlds(  # halved here, once
+            nominal.morphology, [Scenario(**d) for d in scenarios], built.scale,
             built.spec.modelname, steps, substeps_factor)
         return scores(ev, genomes, objective, worlds, aggregate)
 

@@ -161,17 +161,24 @@ def test_ray_backend_matches_local(tmp_path):
         local = ev.evaluate(genomes)
         over = scores(ev, genomes, "paper", build_worlds(b.morphology, chosen, 1.0, "tail", 90),
                       "mean-std")
+    from sim.objective import half_step
+
+    with PopulationEvaluator(half_step(b), BrainConfig(), EpisodeSpec(steps=90)) as ev:
+        over_half = scores(ev, genomes, "paper", build_worlds(b.morphology, chosen, 1.0, "tail",
+                                                              90, substeps_factor=2), "mean-std")
     try:
         remote = RayEvaluation("tail", 1.0, brain_to_dict(BrainConfig()), 90, False, num_cpus=2,
                                aggregate="mean-std")
         fitness, steps = remote(genomes)
         remote_over = remote(genomes, scenarios=[s.to_dict() for s in chosen])
+        remote_half = remote(genomes, substeps_factor=2, scenarios=[s.to_dict() for s in chosen])
     finally:
         ray.shutdown()
     np.testing.assert_array_equal(fitness, local.fitness)
     assert steps == local.physics_steps
     np.testing.assert_array_equal(remote_over[0], over[0])  # scenarios: the same scores
     assert remote_over[1] == over[1]
+    np.testing.assert_array_equal(remote_half[0], over_half[0])  # the step check's too
 
 
 def test_replay_renders_headless_without_mujoco_gl_set(tmp_path):

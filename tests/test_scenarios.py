@@ -27,12 +27,14 @@ def worlds(b, *chosen: Scenario) -> list[World]:
     return build_worlds(b.morphology, list(chosen), b.scale, "biped", STEPS)
 
 
-def test_evaluation_and_evolution_never_draw_the_same_scenarios():
-    ev = draw("robust", 50, 3, "evaluate")
-    assert ev == draw("robust", 50, 3, "evaluate")
-    evo = [s for g in range(5) for s in draw("robust", 10, 3, "evolve", g)]
+@pytest.mark.parametrize("seed", [0, 3, 1_000_003])
+def test_evaluation_and_evolution_never_draw_the_same_scenarios(seed):
+    ev = draw("robust", 50, seed, "evaluate")
+    assert ev == draw("robust", 50, seed, "evaluate")
+    evo = [s for g in range(5) for seed2 in (0, 3, 1_000_003)
+           for s in draw("robust", 10, seed2, "evolve", g)]
     assert not set(ev) & set(evo)
-    assert draw("robust", 4, 3, "evolve", 0) != draw("robust", 4, 3, "evolve", 1)
+    assert draw("robust", 4, seed, "evolve", 0) != draw("robust", 4, seed, "evolve", 1)
     for s in ev:
         for key, (lo, hi) in ROBUST.items():
             assert lo <= getattr(s, key) <= hi, key
@@ -103,6 +105,12 @@ def test_a_push_changes_the_body_s_speed_at_its_tick(biped):
 
 def test_noise_reaches_the_controller_not_the_score(biped):
     g, b, ev = biped
+    noisy = Scenario(eye_distance_noise=0.3, eye_angle_noise_deg=20.0, joint_noise_deg=5.0,
+                     attitude_noise_deg=10.0, seed=4)
+    # A brain that ignores its senses (all weights 0) scores the same with and without
+    # noise, bit for bit: eq. (5) and the fall rule read the truth.
+    deaf = ev.evaluate(np.zeros((1, g.vector.size)), worlds(b, Scenario(), noisy))
+    assert deaf.fitness[0] == deaf.fitness[1]
     noisy = Scenario(eye_distance_noise=0.05, joint_noise_deg=0.5, seed=4)
     w = worlds(b, Scenario(), noisy, noisy)
     r = ev.evaluate(g.vector[None], w)
@@ -110,6 +118,27 @@ def test_noise_reaches_the_controller_not_the_score(biped):
     other = ev.evaluate(g.vector[None], worlds(b, Scenario(eye_distance_noise=0.05,
                                                            joint_noise_deg=0.5, seed=5)))
     assert other.fitness[0] != r.fitness[1]
+
+
+def test_a_push_on_the_rig_is_scaled_by_froude():
+    rig = built("rig")
+    w = World.of(rig, Scenario(push_time_s=1.0, push_speed_m_s=0.5, push_direction_deg=90.0),
+                 STEPS)
+    np.testing.assert_allclose(w.push_velocity, [0.0, 0.5 * np.sqrt(rig.scale)], atol=1e-12)
+    assert w.push_tick == 60
+
+
+def test_early_stopped_rows_in_a_batch_of_worlds_run_as_they_would_alone():
+    g = read_genome("results/biped/best.npz")
+    b = built("biped")
+    weak = Scenario(push_time_s=0.5, push_speed_m_s=5.0, push_direction_deg=90.0)  # falls
+    chosen = worlds(b, Scenario(), weak, Scenario(bearing_deg=20.0, delay_ticks=1))
+    spec = EpisodeSpec(steps=STEPS, early_stop=True)
+    with PopulationEvaluator(b, g.brain, spec, workers=1) as ev:
+        together = ev.evaluate(g.vector[None], chosen)
+        alone = [ev.evaluate(g.vector[None], [w]).fitness[0] for w in chosen]
+    assert together.fell.tolist() == [False, True, False]
+    assert together.fitness.tolist() == alone
 
 
 def test_a_start_heading_turns_the_body_about_the_vertical():
@@ -138,7 +167,11 @@ def test_evolution_over_scenarios_resumes_to_the_same_run(tmp_path):
                 for h in RunFolder(p).read_checkpoint(6, "rex").history]
 
     assert history(tmp_path / "a") == history(tmp_path / "b")
+    from controller import genome as genome_io
+
     h = history(tmp_path / "a")
+    _, meta = genome_io.load(tmp_path / "a" / "best.npz")
+    assert meta.fitness == h[-1]["best"]  # the latest generation's best, not the luckiest
     assert h[0]["physics_steps"] > 0
     # elites are scored again on each generation's scenarios: 6 evaluations a generation
     assert [r["evaluations"] for r in h] == [6, 12, 18]

@@ -113,8 +113,10 @@ def read_scenarios(path: str | os.PathLike[str]) -> list[Scenario]:
                 what = "a whole number" if whole else "a number"
                 raise FileFormatError(f"{at}.{key} must be {what} in [{lo:g}, {hi:g}], got "
                                       f"{value!r}")
-        fields: dict[str, Any] = {k: int(v) if k in WHOLE else float(v)
-                                  for k, v in table.items()}
+        # Without a seed of its own, each scenario's noise and start pose get their own
+        # stream (its place in the file), not one shared by all.
+        fields: dict[str, Any] = {"seed": i, **{k: int(v) if k in WHOLE else float(v)
+                                                for k, v in table.items()}}
         out.append(Scenario(**fields))
     return out
 
