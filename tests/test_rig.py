@@ -66,8 +66,11 @@ def test_twin_plant_reports_the_model_pose_through_the_sdk():
         knee = calib.joints[1].servo_id
         assert ph.read2ByteTxRx(port, knee, 126)[0] == 0  # torque off: no current
         ph.write1ByteTxRx(port, knee, 64, 1)
-        assert wait_until(lambda: ph.read2ByteTxRx(port, knee, 124)[0] != 0, 5)
-        assert ph.read2ByteTxRx(port, knee, 126)[0] != 0
+        # PWM and current follow once the twin's next physics steps run with torque on:
+        # wait for both (reading the current the moment PWM appeared raced the twin's
+        # thread under load: CI saw 0 once).
+        assert wait_until(lambda: ph.read2ByteTxRx(port, knee, 124)[0] != 0
+                          and ph.read2ByteTxRx(port, knee, 126)[0] != 0, 5)
         assert ph.read2ByteTxRx(port, knee, 144)[0] <= 120
         ph.write1ByteTxRx(port, knee, 64, 0)
         port.closePort()
