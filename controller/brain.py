@@ -33,6 +33,7 @@ from controller.observation import (
     EyeGeometry,
     InputScale,
     eye_geometry,
+    ground_distances,
     raw_inputs,
 )
 
@@ -277,10 +278,7 @@ class Controller:
     def _arrival_gate(self, body: BodyState, geometry: EyeGeometry) -> np.ndarray:
         """(P,): 1 far from the destination, falling to 0 inside the stop radius."""
         k = self.config.distance_scale_m / DISTANCE_NORM_M
-        P = self.population
-        dz = np.reshape(body.eye_pos, (P, 2, 3))[..., 2] - np.broadcast_to(
-            body.destination, (P, 3))[:, None, 2]
-        ground = np.sqrt(np.maximum(np.reshape(geometry.distance, (P, 2)) ** 2 - dz * dz, 0.0))
+        ground = np.reshape(ground_distances(geometry, body), (self.population, 2))
         d = np.fmin.reduce(ground, axis=1)  # one eye lost: the other still stops the legs
         gate = (d - self.config.stop_radius_m * k) / (self.config.stop_ramp_m * k)
         return np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)  # both lost: walk on

@@ -43,6 +43,13 @@ def eye_geometry(state: BodyState) -> EyeGeometry:
     return EyeGeometry(distance, angle)
 
 
+def ground_distances(geometry: EyeGeometry, state: BodyState) -> np.ndarray:
+    """Each eye's distance to the destination in the ground plane, (..., 2): the 3-D
+    distance less the height difference (what arrival is judged by)."""
+    dz = state.eye_pos[..., 2] - np.asarray(state.destination)[..., None, 2]
+    return np.sqrt(np.maximum(geometry.distance**2 - dz**2, 0.0))
+
+
 class InputScale(NamedTuple):
     """Divisors that bring the six inputs to about ±1."""
 

@@ -41,6 +41,11 @@ SWING_S = 0.1  # a touchdown ends at least this long off the ground (else it is 
 GRAVITY = 9.81
 
 
+def body_weight_n(model) -> float:
+    """The whole body's weight, N (world body's subtree mass × g)."""
+    return float(model.body_subtreemass[0]) * GRAVITY
+
+
 class ContactSummary(NamedTuple):
     """Per individual: arrays with the population axis first."""
 

@@ -21,7 +21,7 @@ import dataclasses
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -30,17 +30,16 @@ from mujoco import rollout
 from controller.brain import CONTROL_DT, BrainConfig, Controller
 from controller.fitness import FitnessAccumulator, FitnessSpec
 from controller.interfaces import BodyState
-from controller.observation import EyeGeometry, eye_geometry
+from controller.observation import EyeGeometry, eye_geometry, ground_distances
 from sim.builder import STAND_KEY, BuiltModel, joint_limits
-from sim.contacts import GRAVITY, ContactAccumulator, ContactSummary
+from sim.contacts import ContactAccumulator, ContactSummary, body_weight_n
 from sim.gait import ARRIVAL_M, GaitFigures
 from sim.readout import SensorLayout
-
-if TYPE_CHECKING:
-    from sim.scenario import World
+from sim.scenario import MAX_DELAY_TICKS, World
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 FALL_RULES = ("height", "contact")
+RING = MAX_DELAY_TICKS + 1  # the delayed targets kept
 FALL_FRACTION = 0.6  # fallen: torso centre below this fraction of the band's lower edge
 
 
@@ -87,8 +86,7 @@ class Recording(NamedTuple):
 
 def _horizontal_eye_distance(geometry: EyeGeometry, body: BodyState) -> np.ndarray:
     """Closest eye's distance to the destination in the ground plane, (P,)."""
-    dz = body.eye_pos[..., 2] - body.destination[..., None, 2]
-    return np.sqrt(np.maximum(geometry.distance**2 - dz**2, 0.0)).min(axis=-1)
+    return ground_distances(geometry, body).min(axis=-1)
 
 
 class PopulationEvaluator:
@@ -168,7 +166,7 @@ class PopulationEvaluator:
             return _Rows([m] * population, np.tile(self._state0, (population, 1)),
                          np.tile(self._sensor0, (population, 1)),
                          np.tile(self.built.destination, (population, 1)),
-                         np.full(population, float(m.body_subtreemass[0]) * GRAVITY),
+                         np.full(population, body_weight_n(m)),
                          None, np.zeros(population, dtype=int), np.full(population, -1),
                          np.zeros((population, 2)))
         for w in worlds:
@@ -281,7 +279,7 @@ class _Lane:
         senses = world.senses
         delayed = bool(world.delay.any())
         if delayed:  # the targets of the last MAX_DELAY + 1 ticks; before the first, stance
-            past = np.tile(ev.stance, (3, P, 1))
+            past = np.tile(ev.stance, (RING, P, 1))
             everyone = np.arange(P)
         pushes = np.flatnonzero(world.push_tick >= 0)
         contacts = ContactAccumulator(layout, P, m.opt.timestep, weight)
@@ -314,8 +312,8 @@ class _Lane:
             else:
                 targets = ctl.tick(*_sensed(body, sd[:, qpos], geometry, senses.at(t)))
             if delayed:
-                past[t % 3] = targets
-                targets = past[(t - world.delay) % 3, everyone]
+                past[t % RING] = targets
+                targets = past[(t - world.delay) % RING, everyone]
             ctrl[:] = targets[:, None, :]
             if pushes.size:
                 now = pushes[world.push_tick[pushes] == t]

@@ -28,7 +28,7 @@ import numpy as np
 
 from controller.brain import CONTROL_DT
 from sim.builder import BuiltModel
-from sim.contacts import GRAVITY, GROUPS, LOADED_BW, SWING_S
+from sim.contacts import GROUPS, LOADED_BW, SWING_S, body_weight_n
 from sim.gait import ARRIVAL_M
 from sim.readout import SensorLayout
 
@@ -71,7 +71,7 @@ def gait_metrics(built: BuiltModel, states: np.ndarray, sensordata: np.ndarray,
     names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
     part = [part_of(n) for n in names]
     feet = sorted({g for g in range(m.ngeom) if part[g] == "feet"})
-    weight = float(m.body_subtreemass[0]) * GRAVITY
+    weight = body_weight_n(m)
     ticks = min(len(states) - 1, len(targets))
     vertical = {p: 0.0 for p in PARTS}
     horizontal = {p: np.zeros(2) for p in PARTS}

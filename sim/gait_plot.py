@@ -16,7 +16,7 @@ import numpy as np
 from controller.atomic import atomic_path
 from controller.brain import CONTROL_DT
 from sim.builder import BuiltModel
-from sim.contacts import FEET, GRAVITY, LOADED_BW, SOLES
+from sim.contacts import FEET, LOADED_BW, SOLES, body_weight_n
 from sim.readout import SensorLayout
 
 
@@ -32,7 +32,7 @@ def gait_diagram(built: BuiltModel, sensordata: np.ndarray, path: str | os.PathL
     finite = np.all(np.isfinite(sensordata), axis=1)
     sd = sensordata[: int(np.argmin(finite)) if not finite.all() else len(sensordata)]
     t = np.arange(len(sd)) * CONTROL_DT
-    weight = float(built.model.body_subtreemass[0]) * GRAVITY
+    weight = body_weight_n(built.model)
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.5),
                                       gridspec_kw={"height_ratios": [1, 2]})
     colours = ("tab:blue", "tab:orange")

@@ -24,6 +24,7 @@ import numpy as np
 
 from controller.brain import CONTROL_DT
 from sim.builder import STAND_KEY, BuiltModel, build_spec
+from sim.contacts import body_weight_n
 from sim.morphology import Morphology
 
 MAX_DELAY_TICKS = 2
@@ -108,8 +109,7 @@ class World:
 
     @property
     def weight_n(self) -> float:
-        return float(self.built.model.body_subtreemass[0]) * -float(
-            self.built.model.opt.gravity[2])
+        return body_weight_n(self.built.model)
 
     @classmethod
     def of(cls, built: BuiltModel, s: Scenario, steps: int,

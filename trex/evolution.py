@@ -70,8 +70,7 @@ class EvolutionRun:
         # Scores on scenarios drawn afresh each generation compare only within one: the
         # elites are scored again each generation, and the best genome is the latest
         # generation's best, not the luckiest draw of the run (docs/scenarios.md).
-        self.fresh_scenarios = cfg.scenarios != "paper" or cfg.scenarios_per_genome > 1
-        if self.fresh_scenarios and isinstance(self.opt, GeneticAlgorithm):
+        if cfg.over_scenarios and isinstance(self.opt, GeneticAlgorithm):
             self.opt.rescore_elites = True
         self.history: list[dict] = []
         self.best_genome: np.ndarray | None = None
@@ -169,7 +168,7 @@ class EvolutionRun:
     def _record(self, evaluated: int, steps: int) -> None:
         f = self.opt.fitness
         genome, best = self.opt.best()
-        if best > self.best_fitness or self.best_genome is None or self.fresh_scenarios:
+        if best > self.best_fitness or self.best_genome is None or self.cfg.over_scenarios:
             self.best_fitness, self.best_genome = best, genome
         self.evaluations += evaluated
         self.physics_steps += steps
@@ -281,13 +280,13 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
     g (trex/scenarios.py, purpose "evolve"): the same for every genome of g, new each g."""
     from sim.objective import step_checked
 
-    K = cfg.scenarios_per_genome
-    over_scenarios = cfg.scenarios != "paper" or K > 1
+    over_scenarios = cfg.over_scenarios
 
     def drawn(generation: int):
         from trex.scenarios import scenarios
 
-        return scenarios(cfg.scenarios, K, cfg.seed, "evolve", generation)
+        return scenarios(cfg.scenarios, cfg.scenarios_per_genome, cfg.seed, "evolve",
+                         generation)
 
     Scorer = Callable[[np.ndarray, int], tuple[np.ndarray, int]]
     first: Scorer

@@ -56,6 +56,11 @@ class RunConfig:
     ga: dict = field(default_factory=lambda: asdict(GaConfig()))
     brain: dict = field(default_factory=lambda: brain_to_dict(BrainConfig()))
 
+    @property
+    def over_scenarios(self) -> bool:
+        """Whether each generation draws its own scenarios (not the paper's one)."""
+        return self.scenarios != "paper" or self.scenarios_per_genome > 1
+
     def identity(self) -> dict:
         d = asdict(self)
         return {k: d[k] for k in IDENTITY}
