@@ -55,7 +55,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "t_r": (0, 1e3), "t_a": (0, 1e3), "a": (0, 100), "c": (0, 100),
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
-    "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100)}
+    "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
+    "steer_max": (0, 0.95)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m")
 
 
@@ -82,6 +83,12 @@ class BrainConfig:
     # paper's brain, and every genome evolved before it.
     stop_radius_m: float = 0.0
     stop_ramp_m: float = 1.0
+    # The steering reflex (docs/controller.md, "Steering"): the right hip's swing about its
+    # centre × (1 + s), the left's × (1 − s), the ankles compensating, with
+    # s = clip(steer_gain · θ̄, ±steer_max), θ̄ the circular mean of the eyes' bearings of
+    # the destination (rad, positive to the left). 0 = off, as for every genome before it.
+    steer_gain: float = 0.0
+    steer_max: float = 0.9
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -202,6 +209,9 @@ class Controller:
         roles = joint_roles(self.joint_names)
         lh, rh = roles["left_hip"], roles["right_hip"]
         self._hips = slice(lh, rh + 1, rh - lh) if rh > lh else [lh, rh]
+        # (left, right) hip and ankle columns, for the steering reflex's per-leg swing
+        self._steer_hips = [lh, rh]
+        self._steer_ankles = [roles["left_ankle"], roles["right_ankle"]]
         self.lower = np.asarray(limits.lower, dtype=float)
         self.upper = np.asarray(limits.upper, dtype=float)
         self.stance = np.clip(np.asarray(stance, dtype=float), self.lower, self.upper)
@@ -283,6 +293,27 @@ class Controller:
         gate = (d - self.config.stop_radius_m * k) / (self.config.stop_ramp_m * k)
         return np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)  # both lost: walk on
 
+    def steering(self, geometry: EyeGeometry) -> np.ndarray:
+        """(P,): the reflex's swing skew s, from the eyes' mean bearing of the destination."""
+        # The circular mean: with the goal behind, the eyes read +π and −π, which an
+        # arithmetic mean would take for dead ahead.
+        a = np.reshape(geometry.angle, (self.population, 2))
+        bearing = np.arctan2(np.sin(a).sum(axis=1), np.cos(a).sum(axis=1))
+        s = np.nan_to_num(self.config.steer_gain * bearing, nan=0.0)  # blind: straight on
+        return np.clip(s, -self.config.steer_max, self.config.steer_max)
+
+    def _steer(self, targets: np.ndarray, geometry: EyeGeometry, y: np.ndarray) -> np.ndarray:
+        """Each hip's oscillating part × (1 ∓ s), left/right; the ankle takes the change
+        back, so the foot stays parallel to the torso as in the plain target map."""
+        # y already carries a per-row output gain; a fixed one is in the target map's gh
+        gain = self.config.hip_gain * (1.0 if self._per_row_gain
+                                       else self.config.value("output_gain"))
+        swing = gain * (y[[0, 2]] - y[[1, 3]]).T  # (P, 2): left, right
+        change = swing * (self.steering(geometry)[:, None] * [-1.0, 1.0])
+        targets[:, self._steer_hips] += change
+        targets[:, self._steer_ankles] -= change
+        return targets
+
     def tick(self, body: BodyState, joint_positions: np.ndarray,
              geometry: EyeGeometry | None = None) -> np.ndarray:
         """One 1/60 s control tick: body state and joint angles in, joint targets out.
@@ -317,6 +348,8 @@ class Controller:
         if self._per_row_gain:
             y *= pt[_GAIN]
         targets = (self._targets_of_t @ f)[:, :P].T
+        if self.config.steer_gain:
+            targets = self._steer(targets, geometry, y[:, :P])
         self.time += self.config.dt
         self.ticks += 1
         if self.time < self.config.ramp_s:

@@ -235,3 +235,35 @@ def test_the_arrival_reflex_stills_the_legs_at_the_goal_and_nowhere_else():
     np.testing.assert_allclose(still[-1, 0, [0, 3]], STANCE[[0, 3]] + offset, atol=1e-3)
     with pytest.raises(ConfigError, match="stop_ramp_m"):
         BrainConfig(stop_ramp_m=0.0)
+
+
+def test_the_steering_reflex_skews_the_hip_swing_towards_the_goal_side():
+    g = np.random.default_rng(11).uniform(-4, 4, genome.N_GENES)
+    gain, most = -2.0, 0.9
+    off, on = _controller(g), _controller(g, BrainConfig(steer_gain=gain, steer_max=most))
+    ahead = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    for _ in range(120):  # the goal dead ahead: the paper's brain, bit for bit
+        np.testing.assert_array_equal(on.tick(ahead, STANCE), off.tick(ahead, STANCE))
+    # the goal 10° to the left of both eyes' facing: s = clip(gain · 10°, ±max)
+    turn = math.radians(10)
+    facing = [[math.cos(-turn), math.sin(-turn), 0]] * 2
+    aside = body_state([[0, 0.3, 4], [0, -0.3, 4]], facing, destination=(15.0, 0.0, 4.0))
+    s = float(on.steering(eye_geometry(aside))[0])
+    np.testing.assert_allclose(s, gain * turn, rtol=1e-6)
+    a = np.array([on.tick(aside, STANCE)[0] for _ in range(240)])[-120:]
+    b = np.array([off.tick(aside, STANCE)[0] for _ in range(240)])[-120:]
+    centre = STANCE[[0, 3]] + off.parameter("hip_offset")[0]
+    # each hip's swing about its centre: left × (1 − s), right × (1 + s)
+    np.testing.assert_allclose(a[:, [0, 3]] - centre, (b[:, [0, 3]] - centre) * [1 - s, 1 + s],
+                               atol=1e-9)
+    # the ankles take the change back; the knees are untouched
+    np.testing.assert_allclose(a[:, [0, 3]] + a[:, [2, 5]], b[:, [0, 3]] + b[:, [2, 5]],
+                               atol=1e-9)
+    np.testing.assert_array_equal(a[:, [1, 4]], b[:, [1, 4]])
+    # blind eyes: straight on; and the skew never passes steer_max
+    blind = body_state([[np.nan] * 3] * 2, [[1, 0, 0]] * 2)
+    assert on.steering(eye_geometry(blind))[0] == 0.0
+    behind = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[-1, 0.01, 0]] * 2)
+    assert abs(on.steering(eye_geometry(behind))[0]) == most
+    with pytest.raises(ConfigError, match="steer_max"):
+        BrainConfig(steer_max=1.0)
