@@ -11,7 +11,9 @@ One `Controller` ticks P genomes at once (P = 1 for a single body). Per tick:
 4. joint targets, linear in the CPG outputs: hip = stance + offset + g_h·(y_ext − y_flex),
    knee = stance + g_k·y_flex (the knee folds while the leg swings forward), and the ankle
    cancels both so the foot stays parallel to the torso;
-5. for the first `ramp_s` seconds, a smooth blend from the pose the body had at reset, so
+5. the reflexes, off by default: arrival (the tonic drive fades near the destination) and
+   steering (each hip's swing skewed by the destination's bearing), docs/controller.md;
+6. for the first `ramp_s` seconds, a smooth blend from the pose the body had at reset, so
    the CPG never jolts the body; then a clamp to the joint limits.
 """
 
@@ -245,6 +247,7 @@ class Controller:
         """targets = features.T @ T, features = [y (4), parameters (8), 1] (see tick)."""
         gain = 1.0 if self._per_row_gain else self.config.value("output_gain")
         gh, gk = self.config.hip_gain * gain, self.config.knee_gain * gain
+        self._hip_swing_gain = gh  # y × this is a hip's swing (y carries a per-row gain)
         T = np.zeros((4 + len(_COLUMNS) + 1, 6))
         T[-1] = self.stance
         offset = 4 + _OFFSET
@@ -297,18 +300,17 @@ class Controller:
         """(P,): the reflex's swing skew s, from the eyes' mean bearing of the destination."""
         # The circular mean: with the goal behind, the eyes read +π and −π, which an
         # arithmetic mean would take for dead ahead.
+        # One eye lost: the other still steers; both lost: straight on.
         a = np.reshape(geometry.angle, (self.population, 2))
-        bearing = np.arctan2(np.sin(a).sum(axis=1), np.cos(a).sum(axis=1))
-        s = np.nan_to_num(self.config.steer_gain * bearing, nan=0.0)  # blind: straight on
+        bearing = np.arctan2(np.nansum(np.sin(a), axis=1), np.nansum(np.cos(a), axis=1))
+        s = np.nan_to_num(self.config.steer_gain * bearing, nan=0.0)
         return np.clip(s, -self.config.steer_max, self.config.steer_max)
 
     def _steer(self, targets: np.ndarray, geometry: EyeGeometry, y: np.ndarray) -> np.ndarray:
         """Each hip's oscillating part × (1 ∓ s), left/right; the ankle takes the change
-        back, so the foot stays parallel to the torso as in the plain target map."""
-        # y already carries a per-row output gain; a fixed one is in the target map's gh
-        gain = self.config.hip_gain * (1.0 if self._per_row_gain
-                                       else self.config.value("output_gain"))
-        swing = gain * (y[[0, 2]] - y[[1, 3]]).T  # (P, 2): left, right
+        back, so the foot stays parallel to the torso as in the plain target map (unless
+        the final clamp then stops the hip at its limit: the ankle keeps the whole change)."""
+        swing = self._hip_swing_gain * (y[[0, 2]] - y[[1, 3]]).T  # (P, 2): left, right
         change = swing * (self.steering(geometry)[:, None] * [-1.0, 1.0])
         targets[:, self._steer_hips] += change
         targets[:, self._steer_ankles] -= change

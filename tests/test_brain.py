@@ -208,7 +208,7 @@ finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
 )
 def test_targets_always_finite_and_inside_limits(g, eyes, dirs, q, scalars, ticks):
     c = _controller(g, BrainConfig(outputs=("u_left", "u_right", "rate_scale", "fatigue"),
-                                   feedback_gain=0.5))
+                                   feedback_gain=0.5, steer_gain=-10.0, steer_max=0.95))
     c.reset(q)
     body = body_state(eyes, dirs, pitch=scalars[0], roll=scalars[1], height=scalars[2])
     with np.errstate(all="ignore"):  # NaN/inf inputs may warn; the outputs must not care
@@ -237,10 +237,13 @@ def test_the_arrival_reflex_stills_the_legs_at_the_goal_and_nowhere_else():
         BrainConfig(stop_ramp_m=0.0)
 
 
-def test_the_steering_reflex_skews_the_hip_swing_towards_the_goal_side():
+@pytest.mark.parametrize("outputs", [("u_left", "u_right", "rate_scale", "hip_offset"),
+                                     ("u_left", "u_right", "hip_offset", "output_gain")])
+def test_the_steering_reflex_skews_each_hips_swing_by_the_goals_bearing(outputs):
     g = np.random.default_rng(11).uniform(-4, 4, genome.N_GENES)
     gain, most = -2.0, 0.9
-    off, on = _controller(g), _controller(g, BrainConfig(steer_gain=gain, steer_max=most))
+    off = _controller(g, BrainConfig(outputs=outputs))
+    on = _controller(g, BrainConfig(outputs=outputs, steer_gain=gain, steer_max=most))
     ahead = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
     for _ in range(120):  # the goal dead ahead: the paper's brain, bit for bit
         np.testing.assert_array_equal(on.tick(ahead, STANCE), off.tick(ahead, STANCE))
@@ -263,6 +266,9 @@ def test_the_steering_reflex_skews_the_hip_swing_towards_the_goal_side():
     # blind eyes: straight on; and the skew never passes steer_max
     blind = body_state([[np.nan] * 3] * 2, [[1, 0, 0]] * 2)
     assert on.steering(eye_geometry(blind))[0] == 0.0
+    one_eye = body_state([[0, 0.3, 4], [np.nan] * 3], facing, destination=(15.0, 0.0, 4.0))
+    left_eye = float(eye_geometry(one_eye).angle[0])
+    np.testing.assert_allclose(on.steering(eye_geometry(one_eye))[0], gain * left_eye)
     behind = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[-1, 0.01, 0]] * 2)
     assert abs(on.steering(eye_geometry(behind))[0]) == most
     with pytest.raises(ConfigError, match="steer_max"):
