@@ -51,6 +51,10 @@ class ParityReport:
     joint_max_deg: float
     per_joint_rms_deg: dict[str, float]
     final_body_difference_m: float
+    # how far each torso got over the ground from the shared start pose: does the gait
+    # still walk on the twin's (possibly other) servos?
+    direct_travel_m: float
+    twin_travel_m: float
     deploy_overruns: int
     clock: str
     genome: str
@@ -95,14 +99,17 @@ class _LockedTwin:
 
 
 def direct(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, ticks: int
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """(joint trajectory (ticks, 6), final torso position) of the rig model stepped alone."""
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(joint trajectory (ticks, 6), start and final torso position) of the rig model
+    stepped alone."""
     from sim.body import SimWorld
     from sim.single_body import SingleBody
 
     world = SimWorld(built)
-    traj = SingleBody(world, vec, brain).run(ticks)
-    return traj, world.torso_position()
+    body = SingleBody(world, vec, brain)
+    start = world.torso_position().copy()
+    traj = body.run(ticks)
+    return traj, start, world.torso_position()
 
 
 def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Calibration,
@@ -243,7 +250,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     calib = calibration_for_model("rig")
     brain = adapt_brain(g.brain, g.scale, calib.rig_scale)
     ticks = round(seconds / CONTROL_DT)
-    a, torso_a = direct(built, g.vector, brain, ticks)
+    a, start, torso_a = direct(built, g.vector, brain, ticks)
     figures: dict = {}
     b, torso_b, stats = deployed(truth, g.vector, brain, calib, ticks, max_speed, clock,
                                  loop, on_tick, truth_servo,
@@ -257,6 +264,8 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
         joint_max_deg=float(np.max(np.abs(diff))),
         per_joint_rms_deg=dict(zip(built.joint_names, per_joint.tolist(), strict=True)),
         final_body_difference_m=float(np.linalg.norm(torso_b - torso_a)),
+        direct_travel_m=float(np.linalg.norm((torso_a - start)[:2])),
+        twin_travel_m=float(np.linalg.norm((torso_b - start)[:2])),
         deploy_overruns=stats.overruns, clock=clock, genome=str(genome),
         localization_rms_m=figures.get("localization_rms_m"),
         localization_max_m=figures.get("localization_max_m"),
