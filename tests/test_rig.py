@@ -99,6 +99,8 @@ def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path):
     assert out["direct_travel_m"] > 0 and out["twin_travel_m"] > 0
     assert abs(out["direct_travel_m"] - out["twin_travel_m"]) <= \
         out["final_body_difference_m"] + 1e-12
+    assert 0 < out["direct_final_eye_distance_m"] < 1.0
+    assert abs(out["direct_final_eye_distance_m"] - out["twin_final_eye_distance_m"]) < 0.05
 
 
 def test_body_line_round_trip():

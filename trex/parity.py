@@ -55,6 +55,9 @@ class ParityReport:
     # still walk on the twin's (possibly other) servos?
     direct_travel_m: float
     twin_travel_m: float
+    # the nearer eye's ground distance to the destination at the end (arrival: ≤ 1.5 m × scale)
+    direct_final_eye_distance_m: float
+    twin_final_eye_distance_m: float
     deploy_overruns: int
     clock: str
     genome: str
@@ -98,10 +101,19 @@ class _LockedTwin:
             return self.twin.body_state()
 
 
+def eye_distance(world) -> float:
+    """The nearer eye's ground distance to the destination, as evaluation judges arrival."""
+    from controller.observation import eye_geometry, ground_distances
+    from sim.body import SimSensors
+
+    body = SimSensors(world).body_state()
+    return float(ground_distances(eye_geometry(body), body).min())
+
+
 def direct(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, ticks: int
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(joint trajectory (ticks, 6), start and final torso position) of the rig model
-    stepped alone."""
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(joint trajectory (ticks, 6), start and final torso position, final eye distance)
+    of the rig model stepped alone."""
     from sim.body import SimWorld
     from sim.single_body import SingleBody
 
@@ -109,7 +121,7 @@ def direct(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, ticks: int
     body = SingleBody(world, vec, brain)
     start = world.torso_position().copy()
     traj = body.run(ticks)
-    return traj, start, world.torso_position()
+    return traj, start, world.torso_position(), eye_distance(world)
 
 
 def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Calibration,
@@ -118,8 +130,9 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
              on_tick: Callable[[int], None] | None = None,
              servo: ServoParameters | None = None, camera: str | None = None,
              localization: dict | None = None
-             ) -> tuple[np.ndarray, np.ndarray, LoopStats]:
-    """The same genome through the deployment path on the twin; rows of ticks the loop
+             ) -> tuple[np.ndarray, np.ndarray, float, LoopStats]:
+    """The same genome through the deployment path on the twin: its joint trajectory,
+    final torso position and eye distance, and the loop's figures; rows of ticks the loop
     skipped (overruns) stay NaN. `on_tick(k)` runs before each tick (tests inject a stall).
     `servo`: the twin's servos run the exact servo model with these parameters. `camera`
     ("WxH@FPS"): the controller sees the twin through its rendered camera and the tags
@@ -161,6 +174,7 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
                     step, duration_s=ticks * CONTROL_DT, stop=threading.Event())
                 with chain.lock:
                     torso = twin.world.torso_position()
+                    eye = eye_distance(twin.world)
             finally:
                 session.close()
                 bus.close()
@@ -170,7 +184,7 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
                         localization.update(figures)
     finally:
         sys.setswitchinterval(switch)
-    return traj, torso, stats
+    return traj, torso, eye, stats
 
 
 def _camera_source(chain: VirtualChain, twin: TwinPlant, built: BuiltModel, camera: str):
@@ -250,9 +264,9 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     calib = calibration_for_model("rig")
     brain = adapt_brain(g.brain, g.scale, calib.rig_scale)
     ticks = round(seconds / CONTROL_DT)
-    a, start, torso_a = direct(built, g.vector, brain, ticks)
+    a, start, torso_a, eye_a = direct(built, g.vector, brain, ticks)
     figures: dict = {}
-    b, torso_b, stats = deployed(truth, g.vector, brain, calib, ticks, max_speed, clock,
+    b, torso_b, eye_b, stats = deployed(truth, g.vector, brain, calib, ticks, max_speed, clock,
                                  loop, on_tick, truth_servo,
                                  camera if body == "camera" else None, figures)
     seen = ~np.isnan(b).any(axis=1)  # ticks the deployment loop skipped are not compared
@@ -266,6 +280,8 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
         final_body_difference_m=float(np.linalg.norm(torso_b - torso_a)),
         direct_travel_m=float(np.linalg.norm((torso_a - start)[:2])),
         twin_travel_m=float(np.linalg.norm((torso_b - start)[:2])),
+        direct_final_eye_distance_m=eye_a,
+        twin_final_eye_distance_m=eye_b,
         deploy_overruns=stats.overruns, clock=clock, genome=str(genome),
         localization_rms_m=figures.get("localization_rms_m"),
         localization_max_m=figures.get("localization_max_m"),
