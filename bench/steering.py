@@ -1,7 +1,7 @@
 """How well a genome steers with the steering reflex at several gains (docs/controller.md).
 
-    python bench/steering.py results/robust/tail/best.npz --gains 0:0.9,-1:0.4,-2:0.9 \
-        [--bearings -40,-20,0,20,40] [--distance 15]
+    python bench/steering.py results/robust/tail/best.npz --gains=0:0.9,-1:0.4,-2:0.9 \
+        [--bearings=-40,-20,0,20,40] [--distance 15]
 
 One noise-free scenario per bearing (the destination that far off the start's facing, at
 `--distance` full-size metres), for each steer_gain:steer_max pair the genome's own brain
