@@ -188,3 +188,35 @@ def test_evolve_and_replay_the_rig_on_a_servo_parameter_file(tmp_path, capsys):
     assert main(["evolve", "--model", "tail", "--servo-params", str(servo), "--out",
                  str(tmp_path / "x")]) == 2
     assert "--servo-params sets the rig's servos" in capsys.readouterr().err
+
+
+def test_emulate_the_twin_on_a_servo_parameter_file_runs_the_exact_servo_model(tmp_path):
+    """`trex emulate --model rig --plant twin --servo-params T.json`: the twin's joints are
+    driven by the servo model with T (as `trex parity --truth-params` does), and its
+    joints' own friction and armature are T's; without a file, the linearised actuators."""
+    import json
+
+    import trex
+    from trex.servos import read_parameters, servo_defaults
+
+    doc = servo_defaults("xl430")
+    doc["parameters"]["friction_coulomb_nm"] *= 3.0
+    doc["parameters"]["armature_kgm2"] *= 2.0
+    truth = tmp_path / "truth.json"
+    truth.write_text(json.dumps(doc))
+    with trex.emulate(model="rig", plant="twin") as plain, \
+            trex.emulate(model="rig", plant="twin", servo_params=truth) as exact:
+        assert plain.twin is not None and exact.twin is not None
+        assert not plain.twin.exact and exact.twin.exact
+        assert exact.twin.params == read_parameters(truth)[1]
+        m0, m1 = plain.twin.world.model, exact.twin.world.model
+        knee = m0.joint("left_knee").dofadr[0]
+        assert m1.dof_frictionloss[knee] == pytest.approx(3.0 * m0.dof_frictionloss[knee],
+                                                          rel=1e-6)
+        assert m1.dof_armature[knee] > m0.dof_armature[knee]
+    doc["servo_model"] = "xm430"
+    truth.write_text(json.dumps(doc))
+    from controller.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="is for xm430"):
+        trex.emulate(model="rig", plant="twin", servo_params=truth)

@@ -90,9 +90,6 @@ class EmulationSpec:
             parse_camera(self.camera)
             if self.plant != "twin":
                 raise ConfigError("camera renders the rig twin: it needs plant twin")
-        if self.servo_params is not None and self.plant == "twin":
-            raise ConfigError("servo_params: the twin's servos are the rig model's "
-                              "(sim/servo_actuator.py), not a parameter file")
         if self.plant == "twin" and self.model != "rig":
             raise ConfigError("plant twin needs model rig (the twin to run)")
         check_baud(self.bus_baud)
@@ -153,7 +150,8 @@ def build_chain(spec: EmulationSpec) -> tuple[VirtualChain, Calibration | None]:
         if wrong:
             raise ConfigError(f"servo_params {spec.servo_params} is for {which}, the servos "
                               f"are {wrong[0]} (servo_model)")
-        params = {i: truth for i in models}
+        # On the twin the twin's joints take the file (Emulation), not the chain's shafts.
+        params = None if spec.plant == "twin" else {i: truth for i in models}
     load = Load(spec.arm_mass_kg or 0.0, spec.arm_length_m or 0.0) \
         if spec.plant == "pendulum" else None
     chain = VirtualChain(models, faults=faults, start_ticks=start, servo_params=params,
@@ -174,7 +172,17 @@ class Emulation:
             from sim.variants import build_variant
 
             assert self.calibration is not None  # check(): the twin needs model rig
-            self.twin = attach_twin(self.chain, self.calibration, build_variant("rig"))
+            if spec.servo_params is None:
+                # The rig model's linearised actuators: the servos evolution simulated.
+                self.twin = attach_twin(self.chain, self.calibration, build_variant("rig"))
+            else:
+                # The "true" servos: the exact servo model drives every joint, every
+                # physics step (what `trex parity --truth-params` runs).
+                from trex.servos import read_parameters, rig_model
+
+                truth = read_parameters(spec.servo_params)[1]
+                self.twin = attach_twin(self.chain, self.calibration,
+                                        rig_model(spec.servo_params), truth, exact=True)
         if calibration_path is not None:
             if self.calibration is None:
                 raise ConfigError("calibration_path needs model (the joints to calibrate: "

@@ -51,7 +51,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="with --plant pendulum: from the shaft to the mass, (0, 10] m")
     p.add_argument("--servo-params", metavar="FILE.json",
                    help="the servos' physical parameters (trex identify --print-defaults "
-                        "writes the format); default: the model's datasheet values")
+                        "writes the format); default: the model's datasheet values. With "
+                        "--plant twin the twin's joints run the exact servo model on them "
+                        "(without it, the rig model's linearised actuators)")
     p.add_argument("--faults", default="", help="fault spec, e.g. drop:0.05@2,overload=100@3")
     p.add_argument("--fault-seed", type=int, default=0, help="seed of the faults, 0 or more")
     p.add_argument("--baud", type=int,
