@@ -116,7 +116,20 @@ def test_deploy_with_the_camera_body_reports_the_camera(tmp_path):
     out = d.to_dict()
     assert out["outcome"] == "completed" and out["final_torque"] == "off"
     assert out["camera_fps"] > 0.5 and out["pose_age_p99_ms"] < 5000
-    assert "frames_lost" in out
+    assert "frames_lost" in out and "frames_late" in out
+
+
+def test_a_frame_is_late_after_twice_the_cameras_usual_interval():
+    from trex.camera_body import FrameTimer
+
+    timer = FrameTimer()
+    times = [0.1 * k for k in range(10)]  # 10 frames/s
+    assert not any(timer.late(t) for t in times)
+    assert timer.late(0.9 + 0.25)  # a 250 ms gap: at least one frame dropped
+    assert not timer.late(0.9 + 0.25 + 0.1)
+    slow = FrameTimer()  # 2 frames/s: 250 ms is its usual pace, not late
+    assert not any(slow.late(0.5 * k) for k in range(10))
+    assert not slow.late(4.5 + 0.25) and slow.late(4.75 + 1.5)
 
 
 def test_a_camera_that_cannot_be_opened_is_refused_before_torque(tmp_path, capsys):

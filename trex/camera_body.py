@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -27,6 +28,28 @@ from hw.serial_lines import SourceLost
 
 STALE_S = 0.5  # a pose older than this stops the deploy (docs/rig.md)
 FIRST_POSE_S = 10.0  # bring-up waits this long for a frame that shows the rig and the goal
+LATE_FACTOR = 2.0  # a frame this many times the usual interval after the last one is late
+LATE_HISTORY = 30  # intervals the usual one is the median of
+
+
+class FrameTimer:
+    """Which frames come late: more than LATE_FACTOR × the median of the last LATE_HISTORY
+    intervals after the previous frame (the camera's own rate, whatever it is; a gap
+    like that is one or more frames the camera or the stream dropped)."""
+
+    def __init__(self) -> None:
+        self.last: float | None = None
+        self.intervals: deque[float] = deque(maxlen=LATE_HISTORY)
+
+    def late(self, t: float) -> bool:
+        """Record a frame read at time t; True if it came late."""
+        last, self.last = self.last, t
+        if last is None:
+            return False
+        gap = t - last
+        usual = float(np.median(self.intervals)) if len(self.intervals) >= 5 else None
+        self.intervals.append(gap)
+        return usual is not None and gap > LATE_FACTOR * usual
 
 
 class EyeModel:
@@ -86,7 +109,8 @@ class CameraBody:
         self.lock = threading.Lock()
         self.latest: tuple[float, np.ndarray, np.ndarray] | None = None  # t, torso, R
         self.destination = np.full(3, np.nan)
-        self.frames, self.frames_lost = 0, 0
+        self.frames, self.frames_lost, self.frames_late = 0, 0, 0
+        self._timer = FrameTimer()
         self.first_frame_t: float | None = None
         self.ages_s: list[float] = []
         self.size_checked = False
@@ -133,8 +157,10 @@ class CameraBody:
             pose = estimate(frame, self.layout, self.cam)
             if self.on_frame is not None:
                 self.on_frame(frame, pose)
+            late = self._timer.late(t)
             with self.lock:
                 self.frames += 1
+                self.frames_late += late
                 self.first_frame_t = self.first_frame_t or t
                 if pose is None:
                     self.frames_lost += 1
@@ -158,11 +184,12 @@ class CameraBody:
     def report(self) -> dict[str, float | int | None]:
         with self.lock:
             frames, lost, first = self.frames, self.frames_lost, self.first_frame_t
+            late = self.frames_late
         span = self.clock() - first if first is not None else 0.0
         ages = np.asarray(self.ages_s)
         return {"camera_fps": frames / span if span > 0 else None,
                 "pose_age_p99_ms": float(np.percentile(ages, 99) * 1e3) if ages.size else None,
-                "frames_lost": lost}
+                "frames_lost": lost, "frames_late": late}
 
     def close(self) -> None:
         self._stop.set()

@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     if "camera_fps" in r:
         fps, age = r["camera_fps"], r["pose_age_p99_ms"]
         print(f"camera {fps or 0:.1f} frames/s, pose age p99 {age or 0:.0f} ms, "
-              f"{r['frames_lost']} frames lost")
+              f"{r['frames_lost']} frames lost, {r['frames_late']} late")
     if args.json:
         print(json.dumps(r))
     return report.exit_code
