@@ -86,7 +86,7 @@ def test_the_whole_camera_path_on_the_twin():
     OpenCV → controller, against the same genome on the rig model directly."""
     import trex
 
-    r = trex.parity("results/first/tail/best.npz", seconds=3, body="camera",
+    r = trex.parity("results/first/tail/best.npz", seconds=3, clock="loop", body="camera",
                     camera="960x720@10")
     assert r.localization_rms_m is not None and r.localization_rms_m <= 0.005
     assert r.joint_rms_deg <= 2.0
