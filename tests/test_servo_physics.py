@@ -243,6 +243,7 @@ def test_identify_recovers_a_servo_that_differs_from_the_defaults(tmp_path):
     """issue 16's proof: a virtual XL430 with a bench arm whose 'true' physics differ from
     the defaults by 20–50 %, identified through dynamixel-sdk on the pty."""
     import trex
+    from trex.identification import RESTORED
 
     doc = parameters_document("xl430", DEFAULTS["xl430"])
     p = doc["parameters"]
@@ -256,9 +257,14 @@ def test_identify_recovers_a_servo_that_differs_from_the_defaults(tmp_path):
     out = tmp_path / "fit.json"
     with trex.emulate(servos=1, plant="pendulum", arm_mass_kg=0.2, arm_length_m=0.1,
                       servo_params=truth, baud=1_000_000) as chain:
+        servo = chain.chain.servos[0]
+        servo.set("max_position_limit", 3000)  # a rig's own limit, kept through the bench
+        before = {item: servo.get(item) for item in RESTORED}
         r = trex.identify(chain.port, 1, 0.2, 0.1, out)
-        torque = chain.chain.servos[0].get("torque_enable")
+        torque = servo.get("torque_enable")
+        after = {item: servo.get(item) for item in RESTORED}
     assert torque == 0  # off at the end
+    assert after == before  # the bench's settings undone
     model, fitted = read_parameters(out)
     assert model == "xl430"
     for k in ("friction_coulomb_nm", "friction_viscous_nms", "armature_kgm2", "kt_nm_per_a",

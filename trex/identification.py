@@ -97,6 +97,13 @@ class IdentifyReport:
 
 
 # -- the bench --------------------------------------------------------------------------
+# Every item run_bench writes but Torque Enable and Goal Position (Operating Mode first: a
+# mode change resets the gains and profiles, which are then restored after it).
+RESTORED = ("operating_mode", "profile_velocity", "profile_acceleration",
+            "min_position_limit", "max_position_limit", "return_delay_time",
+            "position_p_gain")
+
+
 class _Bench:
     def __init__(self, bus: DynamixelBus, dxl_id: int, model: ServoModel):
         self.bus, self.id, self.model = bus, dxl_id, model
@@ -156,6 +163,9 @@ def run_bench(bus: DynamixelBus, dxl_id: int, model: ServoModel, limit_rad: floa
     `speed` < 1 shortens every segment (tests)."""
     b = _Bench(bus, dxl_id, model)
     step = min(STEP_RAD, limit_rad)
+    # What the bench changes, read first and put back at the end: a servo lent to the bench
+    # goes back to its rig with its own limits, gains and timing (EEPROM ones included).
+    saved = {item: bus.read(dxl_id, model, item) for item in RESTORED}
     try:
         b.torque(False)
         b.write("operating_mode", POSITION_MODE)
@@ -190,6 +200,9 @@ def run_bench(bus: DynamixelBus, dxl_id: int, model: ServoModel, limit_rad: floa
     finally:
         with contextlib.suppress(Exception):
             bus.write(dxl_id, model, "torque_enable", 0)
+        for item, value in saved.items():  # torque is off: EEPROM items are writable
+            with contextlib.suppress(Exception):
+                bus.write(dxl_id, model, item, value)
     return b.recording()
 
 
