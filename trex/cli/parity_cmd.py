@@ -42,6 +42,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"joint RMS difference {r.joint_rms_deg:.2f}° (max {r.joint_max_deg:.2f}°) over "
           f"{r.ticks_compared} ticks; final torso positions "
           f"{r.final_body_difference_m * 100:.1f} cm apart")
+    print(f"travelled {r.direct_travel_m * 100:.1f} cm directly, {r.twin_travel_m * 100:.1f} cm "
+          f"on the twin; nearer eye ends {r.direct_final_eye_distance_m * 100:.1f} / "
+          f"{r.twin_final_eye_distance_m * 100:.1f} cm from the destination")
     if r.localization_rms_m is not None:
         print(f"camera: localization RMS {r.localization_rms_m * 1000:.1f} mm (max "
               f"{(r.localization_max_m or 0) * 1000:.1f} mm), pose age p99 "
