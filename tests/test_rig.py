@@ -95,10 +95,9 @@ def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path):
     assert out["seconds"] == 10 and out["clock"] == "loop"
     assert 540 <= out["ticks_compared"] <= 597 and out["deploy_overruns"] >= 1
     assert out["joint_rms_deg"] <= 1.5, out  # ≈ 1.9–2.2° if skipped periods are dropped
-    # both travels are from the one shared start: they differ by no more than the torsos do
+    # the same servos on both sides: the two bodies get equally far, and end as near the goal
     assert out["direct_travel_m"] > 0 and out["twin_travel_m"] > 0
-    assert abs(out["direct_travel_m"] - out["twin_travel_m"]) <= \
-        out["final_body_difference_m"] + 1e-12
+    assert abs(out["direct_travel_m"] - out["twin_travel_m"]) < 0.02, out
     assert 0 < out["direct_final_eye_distance_m"] < 1.0
     assert abs(out["direct_final_eye_distance_m"] - out["twin_final_eye_distance_m"]) < 0.05
 
