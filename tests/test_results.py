@@ -110,8 +110,8 @@ def test_the_gait_holds_its_figures(committed):
         assert hi is None or v <= hi, (name, v)
 
 
-@pytest.mark.parametrize("folder", sorted(p.name for p in RESULTS.iterdir()
-                                          if (p / "config.toml").is_file()))
+@pytest.mark.parametrize("folder", sorted(str(p.parent.relative_to(RESULTS))
+                                          for p in RESULTS.glob("**/config.toml")))
 def test_committed_run_folders_rerun_from_their_config(folder):
     """`trex evolve --config results/<run>/config.toml` is the run: its config loads, and the
     genome it wrote says the same model, steps and brain."""
