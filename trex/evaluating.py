@@ -156,9 +156,10 @@ def _plot(built, g, worlds, rows, title: str, out, workers: int) -> None:
         rec = ev.last_recording
         assert rec is not None  # record=True
         sd = rec.sensordata  # (T + 1, n, nsd)
-    torso = SensorLayout.of(built.model, built.joint_names, built.destination).slices[
-        "torso_pos"]
-    paths = [sd[:, i, torso][:, :2] for i in range(n)]
+    eyes = SensorLayout.of(built.model, built.joint_names, built.destination).slices[
+        "eyes_pos"]
+    # the head: midway between the eyes, whose distance to the goal success is judged by
+    paths = [sd[:, i, eyes].reshape(-1, 2, 3)[:, :, :2].mean(axis=1) for i in range(n)]
     paths = [p[np.all(np.isfinite(p), axis=1)] for p in paths]
     goals = np.array([w.built.destination[:2] for w in worlds[:n]])
     plot_paths(paths, goals, [r["success"] for r in rows[:n]], [r["fell"] for r in rows[:n]],
