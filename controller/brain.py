@@ -58,7 +58,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
-    "steer_max": (0, 0.95)}
+    "steer_max": (0, 2.0)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m")
 
 
@@ -89,6 +89,7 @@ class BrainConfig:
     # centre × (1 + s), the left's × (1 − s), the ankles compensating, with
     # s = clip(steer_gain · θ̄, ±steer_max), θ̄ the circular mean of the eyes' bearings of
     # the destination (rad, positive to the left). 0 = off, as for every genome before it.
+    # A skew past 1 reverses the inner hip's swing: that leg steps back, a tighter turn.
     steer_gain: float = 0.0
     steer_max: float = 0.9
 

@@ -208,7 +208,7 @@ finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
 )
 def test_targets_always_finite_and_inside_limits(g, eyes, dirs, q, scalars, ticks):
     c = _controller(g, BrainConfig(outputs=("u_left", "u_right", "rate_scale", "fatigue"),
-                                   feedback_gain=0.5, steer_gain=-10.0, steer_max=0.95))
+                                   feedback_gain=0.5, steer_gain=-10.0, steer_max=2.0))
     c.reset(q)
     body = body_state(eyes, dirs, pitch=scalars[0], roll=scalars[1], height=scalars[2])
     with np.errstate(all="ignore"):  # NaN/inf inputs may warn; the outputs must not care
@@ -272,4 +272,4 @@ def test_the_steering_reflex_skews_each_hips_swing_by_the_goals_bearing(outputs)
     behind = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[-1, 0.01, 0]] * 2)
     assert abs(on.steering(eye_geometry(behind))[0]) == most
     with pytest.raises(ConfigError, match="steer_max"):
-        BrainConfig(steer_max=1.0)
+        BrainConfig(steer_max=2.5)
