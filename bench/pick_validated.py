@@ -1,0 +1,73 @@
+"""Pick a robust run's committed genome on validation scenarios, never on the held-out ones.
+
+    python bench/pick_validated.py RUN_FOLDER OUT.npz [--top 6] [--episodes 50]
+        [--scenarios robust] [--seed 2000003]
+
+Over scenarios, `best.npz` is the best of the last generation on its K draws: with K = 4
+that choice is noisy (a lucky draw wins). This replays `best.npz` and the final
+population's `--top` by selection score on `--episodes` scenarios of a validation seed
+(2000003: not the held-out seed 1000003 that the README's figures use, and not an
+evolution draw) and writes the one with the most successes (ties: the higher score) to
+OUT.npz with the run's metadata. Prints every candidate's validation figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from controller import genome as genome_io
+from sim.builder import build_spec
+from sim.variants import morphology
+from trex.evaluating import episodes_on, summarise
+from trex.genomes import read_genome
+from trex.scenarios import scenarios
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run")
+    ap.add_argument("out")
+    ap.add_argument("--top", type=int, default=6)
+    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--scenarios", default="robust")
+    ap.add_argument("--seed", type=int, default=2_000_003)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    best = read_genome(os.path.join(args.run, "best.npz"))
+    cp = np.load(os.path.join(args.run, "checkpoint.npz"), allow_pickle=False)
+    pop, fit = cp["opt_population"], cp["opt_fitness"]
+    order = np.argsort(-np.nan_to_num(fit, nan=-np.inf))
+    # best.npz is usually in the population too: each genome once
+    order = [i for i in order if not np.array_equal(pop[i], best.vector)][: args.top]
+    candidates = np.vstack([best.vector[None], pop[order]])
+    scores = np.r_[best.meta.fitness, fit[order]]
+    built = build_spec(morphology(best.model), scale=best.scale, name=best.model)
+    chosen = scenarios(args.scenarios, args.episodes, args.seed, "evaluate")
+    rows = []
+    for i, vector in enumerate(candidates):
+        _, episode_rows = episodes_on(built, vector, best.brain, best.steps, chosen,
+                                      args.workers)
+        s = summarise(f"candidate {i}", best.model, args.scenarios, args.seed, episode_rows)
+        rows.append({"candidate": i, "score": float(scores[i]), "successes": s.successes,
+                     "fell": sum(r["fell"] for r in episode_rows)})
+        print(json.dumps(rows[-1]), flush=True)
+    pick = max(rows, key=lambda r: (r["successes"], r["score"]))
+    meta = best.meta
+    note = (f"the most successes of best.npz and the final population's top {args.top} on "
+            f"{args.episodes} {args.scenarios} scenarios, validation seed {args.seed} "
+            f"(bench/pick_validated.py)")
+    meta = genome_io.GenomeMeta(meta.model, list(meta.joint_names), fitness=pick["score"],
+                                seed=meta.seed, extra={**meta.extra, "picked": note})
+    genome_io.save(args.out, candidates[pick["candidate"]], meta)
+    print("picked", json.dumps(pick))
+
+
+if __name__ == "__main__":
+    main()
