@@ -175,3 +175,22 @@ def test_evolution_over_scenarios_resumes_to_the_same_run(tmp_path):
     assert h[0]["physics_steps"] > 0
     # elites are scored again on each generation's scenarios: 6 evaluations a generation
     assert [r["evaluations"] for r in h] == [6, 12, 18]
+
+
+def test_the_steering_reflex_takes_the_robust_tail_gait_to_goals_off_its_axis():
+    """In the real physics: the committed robust tail genome (evolved without the reflex)
+    misses goals 30° to either side; with the steering reflex it reaches both."""
+    import dataclasses
+
+    from sim.builder import build_spec
+    from sim.variants import morphology
+    from trex.evaluating import ARRIVAL_M, episodes_on
+
+    g = read_genome("results/robust/tail/best.npz")
+    tail = build_spec(morphology("tail"), scale=1.0, name="tail")
+    goals = [Scenario(bearing_deg=b, distance_m=15.0, seed=i) for i, b in enumerate((30, -30))]
+    steering = dataclasses.replace(g.brain, steer_gain=-4.0, steer_max=1.3)
+    _, off = episodes_on(tail, g.vector, g.brain, g.steps, goals)
+    _, on = episodes_on(tail, g.vector, steering, g.steps, goals)
+    assert all(r["final_eye_distance_m"] > 3 * ARRIVAL_M for r in off)
+    assert all(r["final_eye_distance_m"] <= ARRIVAL_M and not r["fell"] for r in on)
