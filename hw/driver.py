@@ -60,6 +60,11 @@ class SafeStop(TrexError):
     """The driver stopped the servos; the message names the servo and the reason."""
 
 
+WATCHDOG_ADDRESS = 98  # Bus Watchdog: reads 0xFF (−1) once it has stopped its servo
+WATCHDOG_TRIPPED = 0xFF
+WATCHDOG_CHECK_TICKS = 30  # read every Bus Watchdog back on the first tick, then twice a second
+
+
 @dataclass(frozen=True)
 class DriverOptions:
     max_speed_rad_s: float = 3.0  # slew limit on goals
@@ -98,9 +103,14 @@ class DynamixelJoints:
         self.unreachable: list[int] = []
         self._reader = ErrorKeepingSyncRead(bus.port, bus.ph, BLOCK_START, BLOCK_LENGTH)
         self._writer = sdk.GroupSyncWrite(bus.port, bus.ph, 116, 4)
+        # A tripped Bus Watchdog refuses goals, and a Sync Write gets no reply to say so:
+        # without reading it back, a host stall of 200 ms freezes the rig unnoticed.
+        self._watchdogs = ErrorKeepingSyncRead(bus.port, bus.ph, WATCHDOG_ADDRESS, 1)
+        self._reads_since_enable = 0
         for i in self.ids:
             self._reader.addParam(i)
             self._writer.addParam(i, [0, 0, 0, 0])
+            self._watchdogs.addParam(i)
 
     # -- JointInterface -------------------------------------------------------------------
     @property
@@ -141,6 +151,7 @@ class DynamixelJoints:
             return
         self.final_torque = "on"  # from the first torque write on, close() must check
         self._torque = True
+        self._reads_since_enable = 0
         for dxl_id in self.ids:
             m = self.models[dxl_id]
             self.bus.write(dxl_id, m, "bus_watchdog", 0)  # clears a tripped watchdog
@@ -159,6 +170,7 @@ class DynamixelJoints:
                 self._failed_cycles = 0
                 self._check_alerts()
                 self._last_state = self._decode()
+                self._check_watchdogs()
                 return self._last_state
             self.bus_errors[self._reader.failure_kind or result_kind(result)] += 1
         self._failed_cycles += 1
@@ -274,6 +286,31 @@ class DynamixelJoints:
                     what = "unreadable hardware error status"
                 raise SafeStop(f"safe stop: servo {dxl_id} ({self._name(dxl_id)}) reports a "
                                f"hardware error: {what}")
+
+    def _check_watchdogs(self) -> None:
+        """While torque is on: on the first reading, then every WATCHDOG_CHECK_TICKS, every
+        servo's Bus Watchdog read back; one that tripped is a safe stop."""
+        if not self._torque:
+            return
+        due = self._reads_since_enable % WATCHDOG_CHECK_TICKS == 0
+        self._reads_since_enable += 1
+        if not due:
+            return
+        try:
+            with port_guard(self.bus.port_name):
+                result = self._watchdogs.txRxPacket()
+        except PortLost as e:
+            raise SafeStop(f"safe stop: {e}") from None
+        if result != sdk.COMM_SUCCESS:  # the next reading's own retries judge the bus
+            self.bus_errors["watchdog_read"] += 1
+            return
+        tripped = [i for i in self.ids
+                   if self._watchdogs.getData(i, WATCHDOG_ADDRESS, 1) == WATCHDOG_TRIPPED]
+        if tripped:
+            names = ", ".join(f"{i} ({self._name(i)})" for i in tripped)
+            raise SafeStop(f"safe stop: the Bus Watchdog stopped servo(s) {names}: no packet "
+                           f"from the host for more than {self.options.watchdog_ticks * 20} "
+                           f"ms (a stalled host or bus), so they stand still and refuse goals")
 
     def _decode(self) -> JointState:
         r = self._reader

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ import pytest
 import trex
 from controller import genome as genome_io
 from controller.errors import TrexError
+from controller.realtime import RealtimeLoop
 from hw import protocol as p
 from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
@@ -129,6 +131,37 @@ def test_a_servo_that_stops_answering_is_named_in_final_torque(tmp_path):
     assert report.exit_code == 3 and report.final_torque == "unknown at servo 5"
     assert report.unreachable_servos == [5]
     assert all(s.get("torque_enable") == 0 for s in chain.servos if s.dxl_id != 5)
+
+
+class StallingLoop(RealtimeLoop):
+    """The real-time loop with the host frozen for `stall_s` before period `at`."""
+
+    def __init__(self, at: int, stall_s: float):
+        super().__init__()
+        self.at, self.stall_s = at, stall_s
+
+    def run(self, step, duration_s=None, stop=None, stats=None):
+        def stalling(k, now):
+            if k == self.at:
+                time.sleep(self.stall_s)
+            step(k, now)
+
+        return super().run(stalling, duration_s=duration_s, stop=stop, stats=stats)
+
+
+def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
+    """A host stall past the Bus Watchdog's 200 ms stops every servo, which then refuse
+    goals without a word (a Sync Write has no reply). The deploy reads the watchdogs back
+    and stops safely instead of 'completing' a run in which nothing moved."""
+    chain, cal = rig_chain(tmp_path)
+    with VirtualBus(chain) as vbus:
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=3,
+                             loop=StallingLoop(at=10, stall_s=0.35))
+    assert report.exit_code == 3, report.outcome
+    assert "Bus Watchdog stopped servo(s) 1 (left_hip)" in report.outcome
+    assert report.final_torque == "off"
+    assert all(s.get("torque_enable") == 0 for s in chain.servos)
+    assert report.ticks < 60  # found within half a second of the stall
 
 
 def test_ctrl_c_in_the_library_is_interrupted_not_completed(tmp_path):

@@ -136,6 +136,9 @@ class DeploySession:
         self.controller.reset(joints.read().positions)
         if stop is not None and stop.is_set():  # a signal during bring-up: never energise
             return False
+        # A full garbage collection can take longer than the Bus Watchdog's 200 ms on a
+        # big heap: it happens now, before any watchdog is armed (run() keeps it off).
+        gc.collect()
         self.enabled = True
         joints.enable()
         return True
@@ -157,9 +160,9 @@ class DeploySession:
             if on_tick is not None:
                 on_tick(k, now)
 
-        # A full garbage collection can stall a tick for tens of milliseconds: collect
-        # now, then keep the collector off while the loop runs (the tick allocates little).
-        gc.collect()
+        # A full garbage collection can stall a tick for tens of milliseconds, or trip the
+        # watchdogs: start() collected before torque on; the collector stays off while
+        # the loop runs (the tick allocates little).
         gc.disable()
         try:
             return (loop or RealtimeLoop(CONTROL_DT)).run(
