@@ -149,6 +149,22 @@ class StallingLoop(RealtimeLoop):
         return super().run(stalling, duration_s=duration_s, stop=stop, stats=stats)
 
 
+class StoppingLoop(RealtimeLoop):
+    """The real-time loop that sets `stop` before period `at` (a Ctrl-C mid-run)."""
+
+    def __init__(self, at: int, stop: threading.Event):
+        super().__init__()
+        self.at, self.stop_event = at, stop
+
+    def run(self, step, duration_s=None, stop=None, stats=None):
+        def stopping(k, now):
+            if k == self.at:
+                self.stop_event.set()
+            step(k, now)
+
+        return super().run(stopping, duration_s=duration_s, stop=stop, stats=stats)
+
+
 def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
     """A host stall past the Bus Watchdog's 200 ms stops every servo, which then refuse
     goals without a word (a Sync Write has no reply). The deploy reads the watchdogs back
@@ -335,10 +351,10 @@ def test_a_stop_event_is_interrupted_and_a_stop_before_torque_energises_nothing(
         report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop)
         assert report.outcome == "interrupted" and report.ticks == 0
         assert (TORQUE_ENABLE, 1) not in [(a, v) for _, a, v in chain.writes]
-        stop = threading.Event()
-        threading.Timer(0.5, stop.set).start()
-        report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop)
-    assert report.outcome == "interrupted" and 0 < report.ticks < 300
+        stop = threading.Event()  # set from inside the loop at period 30: no timer races
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop,
+                             loop=StoppingLoop(at=30, stop=stop))
+    assert report.outcome == "interrupted" and 30 <= report.ticks < 300
     assert report.final_torque == "off"
 
 

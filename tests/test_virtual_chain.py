@@ -224,9 +224,19 @@ def test_bus_watchdog_stops_a_servo_whose_host_goes_quiet(bus_factory):
     assert wait_until(lambda: servo.get("bus_watchdog") == 0xFF, timeout=2.0)
     stopped = servo.plant.read(0).position
     assert 2048 < stopped < 3790  # stopped on its way
-    assert ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3000)[1] == p.ERR_DATA_RANGE
+
+    def goal_error(ticks: int) -> int:
+        """The servo's error byte for a goal write; a reply lost to a loaded host (result
+        not COMM_SUCCESS, error byte 0) is asked again, not read as "no error"."""
+        for _ in range(5):
+            result, error = ph.write4ByteTxRx(port, 1, ADDR["goal_position"], ticks)
+            if result == sdk.COMM_SUCCESS:
+                return error
+        raise AssertionError("no reply to a goal write in 5 tries")
+
+    assert goal_error(3000) == p.ERR_DATA_RANGE
     ph.write1ByteTxRx(port, 1, ADDR["bus_watchdog"], 0)
-    assert ph.write4ByteTxRx(port, 1, ADDR["goal_position"], 3000)[1] == 0
+    assert goal_error(3000) == 0
 
 
 @pytest.mark.parametrize("faults, expected", [
