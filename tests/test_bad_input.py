@@ -279,7 +279,7 @@ def command_cases(folder: Path) -> dict[str, tuple[list[str], dict[str, st.Searc
                       "--seed": INTS, "--workers": INTS, "--model": NAMES,
                       "--scenarios": st.one_of(st.sampled_from(["", "goals", "windy"]),
                                                paths),
-                      "--plot": paths, "--servo-params": paths}),
+                      "--plot": paths, "--servo-params": paths, "--steps": INTS}),
         "replay": (["replay", str(TAIL), "--steps", "5", "--json"],
                    {"--steps": INTS, "--model": NAMES, "--video": paths,
                     "--size": st.sampled_from(["", "0x0", "640x360", "16x16", "abcx",

@@ -62,6 +62,19 @@ def test_bad_counts_and_names_exit_2(capsys):
     assert "--episodes must be" in capsys.readouterr().err
     assert main(["evaluate", "results/biped/best.npz", "--scenarios", "windy"]) == 2
     assert "choose paper, goals, robust" in capsys.readouterr().err
+    assert main(["evaluate", "results/biped/best.npz", "--steps", "0"]) == 2
+    assert "--steps must be a whole number of ticks" in capsys.readouterr().err
+
+
+def test_evaluate_runs_episodes_of_the_length_asked(capsys):
+    import json
+
+    assert main(["evaluate", "results/biped/best.npz", "--episodes", "1", "--steps", "90",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["steps"] == 90
+    # the 1.5 s episode ends long before any arrival: still 14 m from the goal
+    assert out["rows"][0]["final_eye_distance_m"] > 10
 
 
 def test_evaluate_a_rig_genome_on_a_servo_parameter_file(tmp_path, capsys):

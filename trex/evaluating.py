@@ -10,6 +10,7 @@ GIL).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from controller.errors import ConfigError
-from trex.genomes import read_genome
+from trex.genomes import MAX_RECORDED_STEPS, read_genome
 from trex.scenarios import Scenario, scenarios
 
 ARRIVAL_M = 1.5
@@ -39,13 +40,15 @@ class EvaluationReport:
     success_interval_95: tuple[float, float]
     median_arrival_s: float | None
     rows: list[dict[str, Any]] = field(default_factory=list)
+    steps: int | None = None  # each episode's ticks
 
     def to_dict(self) -> dict[str, Any]:
         return {"genome": self.genome, "model": self.model, "scenarios": self.scenarios,
                 "seed": self.seed, "episodes": self.episodes, "successes": self.successes,
                 "success_rate": self.success_rate,
                 "success_interval_95": list(self.success_interval_95),
-                "median_arrival_s": self.median_arrival_s, "rows": self.rows}
+                "median_arrival_s": self.median_arrival_s, "steps": self.steps,
+                "rows": self.rows}
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -80,11 +83,13 @@ def _rows(r, steps: int, scale: float, chosen: list[Scenario]) -> list[dict[str,
 def evaluate(genome: str | os.PathLike[str], model: str | None = None,
              scenarios_spec: str = "paper", episodes: int = 100, seed: int = 0,
              workers: int = 2, servo_params: str | os.PathLike[str] | None = None,
-             plot: str | os.PathLike[str] | None = None) -> EvaluationReport:
+             plot: str | os.PathLike[str] | None = None,
+             steps: int | None = None) -> EvaluationReport:
     """Run `genome` on `episodes` scenarios of `scenarios_spec` (a set name or a TOML file)
     drawn with `seed`; the success rate and one row per scenario. `servo_params` (a rig
     genome): the rig's servos from that parameter file. `plot`: a PNG of the first 20
-    episodes' paths seen from above (trex/path_plot.py)."""
+    episodes' paths seen from above (trex/path_plot.py). `steps`: each episode's length in
+    ticks (default: the genome's own, the episode it was evolved on)."""
     from sim.builder import build_spec
     from sim.variants import morphology
 
@@ -102,6 +107,10 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
                           f"{episodes!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 64:
         raise ConfigError(f"workers must be a whole number from 1 to 64, got {workers!r}")
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int)
+                              or not 1 <= steps <= MAX_RECORDED_STEPS):
+        raise ConfigError(f"steps must be a whole number of ticks from 1 to "
+                          f"{MAX_RECORDED_STEPS}, got {steps!r}")
     if plot is not None and not str(plot).lower().endswith(".png"):
         raise ConfigError(f"plot {plot}: give a .png file name")
     chosen = scenarios(scenarios_spec, episodes, seed, "evaluate")
@@ -114,11 +123,15 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
         servo_model, params = read_parameters(servo_params)
         base = base.with_changes(servo=rig_actuator(servo_model, params))
     built = build_spec(base, scale=g.scale, name=name)
+    if steps is not None:
+        g = dataclasses.replace(g, steps=steps)
     worlds, rows = episodes_on(built, g.vector, g.brain, g.steps, chosen, workers)
     if plot is not None:
         _plot(built, g, worlds, rows, f"{name}: {scenarios_spec} scenarios, seed {seed}", plot,
               workers)
-    return summarise(str(genome), name, scenarios_spec, seed, rows)
+    report = summarise(str(genome), name, scenarios_spec, seed, rows)
+    report.steps = g.steps
+    return report
 
 
 def episodes_on(built, vector: np.ndarray, brain, steps: int, chosen: list[Scenario],

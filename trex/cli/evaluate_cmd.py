@@ -7,7 +7,7 @@ import json
 
 FLAGS = {"episodes": "--episodes", "seed": "--seed", "workers": "--workers",
          "scenarios": "--scenarios", "model": "--model", "servo_params": "--servo-params",
-         "plot": "--plot"}
+         "plot": "--plot", "steps": "--steps"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -25,6 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="a rig genome: the rig's servos from this parameter file")
     p.add_argument("--plot", metavar="FILE.png",
                    help="the first 20 episodes' paths seen from above (steering at a glance)")
+    p.add_argument("--steps", type=int, metavar="TICKS",
+                   help="each episode's length in 1/60 s ticks (default: the genome's own)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run)
 
@@ -34,13 +36,14 @@ def run(args: argparse.Namespace) -> int:
 
     r = evaluate(args.genome, model=args.model, scenarios_spec=args.scenarios,
                  episodes=args.episodes, seed=args.seed, workers=args.workers,
-                 servo_params=args.servo_params, plot=args.plot)
+                 servo_params=args.servo_params, plot=args.plot, steps=args.steps)
     if args.json:
         print(json.dumps(r.to_dict()))
         return 0
     lo, hi = r.success_interval_95
     arrival = "—" if r.median_arrival_s is None else f"{r.median_arrival_s:.1f} s"
-    print(f"{r.model} on {r.episodes} {r.scenarios} scenarios (seed {r.seed}): "
+    print(f"{r.model} on {r.episodes} {r.scenarios} scenarios (seed {r.seed}, {r.steps} "
+          f"ticks each): "
           f"{r.successes} succeeded, {100 * r.success_rate:.0f} % (95 % interval "
           f"{100 * lo:.0f}–{100 * hi:.0f} %); median arrival {arrival}")
     return 0
