@@ -304,14 +304,14 @@ class Controller:
         # One eye lost: the other still steers; both lost: straight on.
         a = np.reshape(geometry.angle, (self.population, 2))
         bearing = np.arctan2(np.nansum(np.sin(a), axis=1), np.nansum(np.cos(a), axis=1))
-        s = np.nan_to_num(self.config.steer_gain * bearing, nan=0.0)
-        return np.clip(s, -self.config.steer_max, self.config.steer_max)
+        return np.clip(self.config.steer_gain * bearing, -self.config.steer_max,
+                       self.config.steer_max)
 
     def _steer(self, targets: np.ndarray, geometry: EyeGeometry, y: np.ndarray) -> np.ndarray:
         """Each hip's oscillating part × (1 ∓ s), left/right; the ankle takes the change
         back, so the foot stays parallel to the torso as in the plain target map (unless
         the final clamp then stops the hip at its limit: the ankle keeps the whole change)."""
-        swing = self._hip_swing_gain * (y[[0, 2]] - y[[1, 3]]).T  # (P, 2): left, right
+        swing = self._hip_swing_gain * (y[0::2] - y[1::2]).T  # (P, 2): left, right
         change = swing * (self.steering(geometry)[:, None] * [-1.0, 1.0])
         targets[:, self._steer_hips] += change
         targets[:, self._steer_ankles] -= change

@@ -50,6 +50,11 @@ def ground_distances(geometry: EyeGeometry, state: BodyState) -> np.ndarray:
     return np.sqrt(np.maximum(geometry.distance**2 - dz**2, 0.0))
 
 
+def nearest_ground_distance(geometry: EyeGeometry, state: BodyState) -> np.ndarray:
+    """The nearer eye's ground distance to the destination, (...): arrival's measure."""
+    return ground_distances(geometry, state).min(axis=-1)
+
+
 class InputScale(NamedTuple):
     """Divisors that bring the six inputs to about ±1."""
 

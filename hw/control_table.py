@@ -17,6 +17,7 @@ TICKS_PER_TURN = 4096
 CENTER_TICK = 2048  # Present Position 2048 is 0 rad
 VELOCITY_UNIT_RPM = 0.229
 BUS_WATCHDOG_UNIT_S = 0.020
+WATCHDOG_TRIPPED = 0xFF  # Bus Watchdog reads this (−1) once it has stopped its servo
 RETURN_DELAY_UNIT_S = 2e-6
 BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
               6: 4_000_000, 7: 4_500_000}

@@ -32,7 +32,7 @@ from hw.bus import (
     port_guard,
     result_kind,
 )
-from hw.control_table import POSITION_MODE, ServoModel
+from hw.control_table import POSITION_MODE, WATCHDOG_TRIPPED, ServoModel
 
 BLOCK_START, BLOCK_LENGTH = 126, 10  # present load (2), velocity (4), position (4)
 
@@ -60,8 +60,6 @@ class SafeStop(TrexError):
     """The driver stopped the servos; the message names the servo and the reason."""
 
 
-WATCHDOG_ADDRESS = 98  # Bus Watchdog: reads 0xFF (−1) once it has stopped its servo
-WATCHDOG_TRIPPED = 0xFF
 WATCHDOG_CHECK_TICKS = 30  # read every Bus Watchdog back on the first tick, then twice a second
 
 
@@ -105,7 +103,8 @@ class DynamixelJoints:
         self._writer = sdk.GroupSyncWrite(bus.port, bus.ph, 116, 4)
         # A tripped Bus Watchdog refuses goals, and a Sync Write gets no reply to say so:
         # without reading it back, a host stall of 200 ms freezes the rig unnoticed.
-        self._watchdogs = ErrorKeepingSyncRead(bus.port, bus.ph, WATCHDOG_ADDRESS, 1)
+        self._watchdog_address = models[self.ids[0]].items["bus_watchdog"].address
+        self._watchdogs = ErrorKeepingSyncRead(bus.port, bus.ph, self._watchdog_address, 1)
         self._reads_since_enable = 0
         for i in self.ids:
             self._reader.addParam(i)
@@ -305,7 +304,7 @@ class DynamixelJoints:
             self.bus_errors["watchdog_read"] += 1
             return
         tripped = [i for i in self.ids
-                   if self._watchdogs.getData(i, WATCHDOG_ADDRESS, 1) == WATCHDOG_TRIPPED]
+                   if self._watchdogs.getData(i, self._watchdog_address, 1) == WATCHDOG_TRIPPED]
         if tripped:
             names = ", ".join(f"{i} ({self._name(i)})" for i in tripped)
             raise SafeStop(f"safe stop: the Bus Watchdog stopped servo(s) {names}: no packet "

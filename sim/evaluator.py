@@ -30,7 +30,7 @@ from mujoco import rollout
 from controller.brain import CONTROL_DT, BrainConfig, Controller
 from controller.fitness import FitnessAccumulator, FitnessSpec
 from controller.interfaces import BodyState
-from controller.observation import EyeGeometry, eye_geometry, ground_distances
+from controller.observation import EyeGeometry, eye_geometry, nearest_ground_distance
 from sim.builder import STAND_KEY, BuiltModel, joint_limits
 from sim.contacts import ContactAccumulator, ContactSummary, body_weight_n
 from sim.gait import ARRIVAL_M, GaitFigures
@@ -82,11 +82,6 @@ class Recording(NamedTuple):
     states: np.ndarray  # (ticks + 1, P, nstate), FULLPHYSICS
     sensordata: np.ndarray  # (ticks + 1, P, nsensordata)
     targets: np.ndarray  # (ticks, P, nu)
-
-
-def _horizontal_eye_distance(geometry: EyeGeometry, body: BodyState) -> np.ndarray:
-    """Closest eye's distance to the destination in the ground plane, (P,)."""
-    return ground_distances(geometry, body).min(axis=-1)
 
 
 class PopulationEvaluator:
@@ -296,7 +291,7 @@ class _Lane:
             body = layout.body_state(sd)
             geometry = eye_geometry(body)
             acc.add(geometry, body, active if early else None)
-            eye_now = _horizontal_eye_distance(geometry, body)
+            eye_now = nearest_ground_distance(geometry, body)
             np.minimum(min_eye, eye_now, out=min_eye, where=active)
             arrived = (eye_now <= arrive_m) & np.isnan(arrival) & active
             if arrived.any():
@@ -333,7 +328,7 @@ class _Lane:
         body = layout.body_state(sd)
         last = touched & np.isnan(fell_time)  # a touch in the very last tick
         fell_time[last] = spec.steps * CONTROL_DT
-        final_eye = _horizontal_eye_distance(eye_geometry(body), body)
+        final_eye = nearest_ground_distance(eye_geometry(body), body)
         terms = acc.terms()
         fitness = acc.total.copy()
         if early:

@@ -129,9 +129,8 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
     if plot is not None:
         _plot(built, g, worlds, rows, f"{name}: {scenarios_spec} scenarios, seed {seed}", plot,
               workers)
-    report = summarise(str(genome), name, scenarios_spec, seed, rows)
-    report.steps = g.steps
-    return report
+    return dataclasses.replace(summarise(str(genome), name, scenarios_spec, seed, rows),
+                               steps=g.steps)
 
 
 def episodes_on(built, vector: np.ndarray, brain, steps: int, chosen: list[Scenario],

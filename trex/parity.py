@@ -103,11 +103,11 @@ class _LockedTwin:
 
 def eye_distance(world) -> float:
     """The nearer eye's ground distance to the destination, as evaluation judges arrival."""
-    from controller.observation import eye_geometry, ground_distances
+    from controller.observation import eye_geometry, nearest_ground_distance
     from sim.body import SimSensors
 
     body = SimSensors(world).body_state()
-    return float(ground_distances(eye_geometry(body), body).min())
+    return float(nearest_ground_distance(eye_geometry(body), body))
 
 
 def direct(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, ticks: int

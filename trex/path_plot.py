@@ -30,11 +30,10 @@ def plot_paths(paths: list[np.ndarray], goals: np.ndarray, success: list[bool],
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
     for xy, goal, ok, down in zip(paths, goals, success, fell, strict=True):
         colour = "tab:green" if ok else "tab:gray"
-        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.9)
-        if len(xy):
-            ax.plot(*xy[-1], marker="x", color="tab:red" if down else colour, ms=7)
         ax.add_patch(plt.Circle(tuple(goal), radius_m, fill=False, color=colour, lw=1.0))
         if len(xy):
+            ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.9)
+            ax.plot(*xy[-1], marker="x", color="tab:red" if down else colour, ms=7)
             ax.plot([xy[0, 0], goal[0]], [xy[0, 1], goal[1]], color=colour, lw=0.5, ls=":",
                     alpha=0.6)
     starts = np.array([xy[0] for xy in paths if len(xy)])

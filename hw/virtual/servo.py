@@ -28,6 +28,7 @@ from hw.control_table import (
     POSITION_MODE,
     TICKS_PER_TURN,
     VELOCITY_UNIT_RPM,
+    WATCHDOG_TRIPPED,
     ServoModel,
     indirect_addresses,
 )
@@ -41,7 +42,6 @@ STARTUP_TORQUE_ON = 0x01  # Startup Configuration(60) bit 0
 ACCELERATION_UNIT_RPM2 = 214.577  # Profile Acceleration's unit, rev/min²
 # Indirect Data address -> its slot number (hw/control_table.py indirect_addresses)
 INDIRECT_DATA = {indirect_addresses(n)[1]: n for n in range(1, INDIRECT_SLOTS + 1)}
-WATCHDOG_TRIPPED = 0xFF
 # In-Position: the e-Manual says "smaller than a predefined value" without the value; we
 # take 10 pulses (0.9°), about the firmware's default Moving Threshold in position terms.
 IN_POSITION_TICKS = 10
