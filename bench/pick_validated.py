@@ -8,7 +8,10 @@ that choice is noisy (a lucky draw wins). This replays `best.npz` and the final
 population's `--top` by selection score on `--episodes` scenarios of a validation seed
 (2000003: not the held-out seed 1000003 that the README's figures use, and not an
 evolution draw) and writes the one with the most successes (ties: the higher score) to
-OUT.npz with the run's metadata. Prints every candidate's validation figures.
+OUT.npz with the run's metadata. Only a candidate whose gait is physically honest on the
+paper scenario may be picked (issue 14): the head, neck and torso never touch the ground,
+and the tail is never what pushes the body along (net forward tail impulse ≤ 0). Prints
+every candidate's validation figures.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from controller import genome as genome_io
 from sim.builder import build_spec
+from sim.contacts import BODY, TAIL
+from sim.replay import replay
 from sim.variants import morphology
 from trex.evaluating import episodes_on, summarise
 from trex.genomes import read_genome
@@ -55,13 +60,22 @@ def main() -> None:
         _, episode_rows = episodes_on(built, vector, best.brain, best.steps, chosen,
                                       args.workers)
         s = summarise(f"candidate {i}", best.model, args.scenarios, args.seed, episode_rows)
+        paper, _ = replay(built, vector, best.brain, best.steps)
+        c = paper.contacts
+        tail_push = float(c.forward_impulse_n_s[0, TAIL])
+        honest = tail_push <= 0.0 and float(c.vertical_impulse_n_s[0, BODY]) == 0.0
         rows.append({"candidate": i, "score": float(scores[i]), "successes": s.successes,
-                     "fell": sum(r["fell"] for r in episode_rows)})
+                     "fell": sum(r["fell"] for r in episode_rows),
+                     "tail_push_n_s": tail_push, "honest": honest})
         print(json.dumps(rows[-1]), flush=True)
-    pick = max(rows, key=lambda r: (r["successes"], r["score"]))
+    allowed = [r for r in rows if r["honest"]]
+    if not allowed:
+        sys.exit("no candidate walks without its tail or body pushing it (paper scenario)")
+    pick = max(allowed, key=lambda r: (r["successes"], r["score"]))
     meta = best.meta
     note = (f"the most successes of best.npz and the final population's top {args.top} on "
-            f"{args.episodes} {args.scenarios} scenarios, validation seed {args.seed} "
+            f"{args.episodes} {args.scenarios} scenarios, validation seed {args.seed}, among "
+            f"those neither tail nor body pushes on the paper scenario "
             f"(bench/pick_validated.py)")
     meta = genome_io.GenomeMeta(meta.model, list(meta.joint_names), fitness=pick["score"],
                                 seed=meta.seed, extra={**meta.extra, "picked": note})
