@@ -288,7 +288,11 @@ def fit(rec: Recording, servo_model: str, model: ServoModel, arm: Load
         return np.nan_to_num(r, nan=1.0)
 
     x0 = np.log([start[n] for n in MECHANICS])
-    sol = least_squares(residual, x0, diff_step=0.02, max_nfev=80, xtol=1e-6, ftol=1e-8)
+    # A 1 % difference step: at 2 % the Jacobian straddles the stick-slip and firmware-tick
+    # kinks, and on 3 of 8 recorded benches the fit stopped early with viscous against
+    # Coulomb friction traded 17-45 % off (and once Stribeck 6.5 ×); at 1 % all 8 came back
+    # within 13 %, each at a lower cost.
+    sol = least_squares(residual, x0, diff_step=0.01, max_nfev=80, xtol=1e-6, ftol=1e-8)
     fitted = params_of(sol.x)
     return fitted, {"electrics": {"resistance_ohm": r, "kt_nm_per_a": kt},
                     "fit_evaluations": int(sol.nfev)}
