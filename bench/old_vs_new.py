@@ -3,7 +3,7 @@
     python bench/old_vs_new.py [--models tail biped anatomical] [--markdown]
 
 "first": results/first/<model>/best.npz on the physics it was evolved under
-(sim/morphology.py FIRST_PHYSICS, E bit-identical to its run); "now": results/<model>/
+(sim/morphology.py FIRST_PHYSICS, E bit-identical to its run); "now": results/paper/<model>/
 best.npz on today's physics. Both are judged by the contact fall rule and the evaluator's
 gait figures; "half step" replays each on its own physics at half the timestep.
 """
@@ -81,7 +81,7 @@ def main() -> None:
     table = {}
     for model in args.models:
         first = f"results/first/{model}/best.npz"
-        now = f"results/{model}/best.npz"
+        now = f"results/paper/{model}/best.npz"
         if os.path.exists(first):
             table[f"{model} first"] = judge(first, model, FIRST_PHYSICS)
         if os.path.exists(now):

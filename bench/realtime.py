@@ -1,6 +1,6 @@
 """Real-time loop benchmark: `trex deploy` driving the virtual chain for 10 000 ticks.
 
-    python bench/realtime.py [--ticks 10000] [--genome results/tail/best.npz]
+    python bench/realtime.py [--ticks 10000] [--genome results/paper/tail/best.npz]
 
 Starts `trex emulate --model tail` (its own process, as a USB adapter would be), runs
 `trex deploy` against its pty for ticks/60 seconds, and prints the deploy report.
@@ -27,7 +27,7 @@ from host_stalls import StallWitness, describe
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--ticks", type=int, default=10_000)
-    ap.add_argument("--genome", default="results/tail/best.npz")
+    ap.add_argument("--genome", default="results/paper/tail/best.npz")
     args = ap.parse_args()
     trex = [sys.executable, "-m", "trex.cli"]
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,6 +1,6 @@
 """Held-out success of single-scenario and robust genomes, side by side (issue 15, item 5).
 
-    python bench/robust_report.py tail=results/tail/best.npz,runs/tail-robust/best.npz \
+    python bench/robust_report.py tail=results/paper/tail/best.npz,runs/tail-robust/best.npz \
         biped=… [--episodes 100] [--seed 1000003] [--json FILE]
 
 For each genome: `trex evaluate` on `goals` and on `robust` (the same held-out scenarios

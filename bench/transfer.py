@@ -1,6 +1,6 @@
 """How much of a full-size gait survives on the 1:20 servo rig (issue 8).
 
-    python bench/transfer.py results/tail/best.npz [--scenarios robust --episodes 100]
+    python bench/transfer.py results/paper/tail/best.npz [--scenarios robust --episodes 100]
 
 Evaluates the genome on the full-size tail model for its 50 s episode, and on the rig model
 with the Froude-adapted controller (CPG rates × √20, distances × 1/20) for the same number
@@ -30,7 +30,7 @@ def main() -> None:
     import argparse
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("genome", nargs="?", default="results/tail/best.npz")
+    ap.add_argument("genome", nargs="?", default="results/paper/tail/best.npz")
     ap.add_argument("--scenarios", help="a scenario set or file: success at both sizes")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=1_000_003)

@@ -26,7 +26,7 @@ from trex.cli import main
 from trex.models import calibration_for_model
 
 ROOT = Path(__file__).resolve().parents[1]
-TAIL = ROOT / "results" / "tail" / "best.npz"
+TAIL = ROOT / "results" / "paper" / "tail" / "best.npz"
 CASES = settings(max_examples=80, deadline=None,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
@@ -233,7 +233,7 @@ def test_mutated_config(folder, key, value):
 
     from trex.run_config import load_config
 
-    cfg = load_config(ROOT / "results" / "tail" / "config.toml")
+    cfg = load_config(ROOT / "results" / "paper" / "tail" / "config.toml")
     set_path(cfg, key, value)
     path = folder / "config.toml"
     try:

@@ -109,7 +109,7 @@ def test_deploy_at_the_wrong_baud_says_so_before_any_torque(tmp_path):
     proc, path = start("--model", "tail", "--baud", "57600", "--write-calibration", str(cal))
     try:
         r = subprocess.run([sys.executable, "-m", "trex.cli", "deploy", "--port", path,
-                            "--genome", "results/tail/best.npz", "--calibration", str(cal),
+                            "--genome", "results/paper/tail/best.npz", "--calibration", str(cal),
                             "--duration", "1"], capture_output=True, text=True, timeout=120)
     finally:
         proc.terminate()

@@ -37,7 +37,8 @@ def test_evaluate_reports_rows_and_an_interval(capsys, tmp_path):
     path = tmp_path / "s.toml"
     path.write_text("[[scenario]]\nbearing_deg = 0.0\n\n[[scenario]]\nbearing_deg = 30.0\n"
                     "distance_m = 12.0\n")
-    assert main(["evaluate", "results/biped/best.npz", "--scenarios", str(path), "--json"]) == 0
+    assert main(["evaluate", "results/paper/biped/best.npz", "--scenarios", str(path),
+                 "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["episodes"] == 2 and len(r["rows"]) == 2
     lo, hi = r["success_interval_95"]
@@ -58,18 +59,18 @@ def test_a_bad_scenarios_file_is_one_line(tmp_path, text, needle):
 
 
 def test_bad_counts_and_names_exit_2(capsys):
-    assert main(["evaluate", "results/biped/best.npz", "--episodes", "0"]) == 2
+    assert main(["evaluate", "results/paper/biped/best.npz", "--episodes", "0"]) == 2
     assert "--episodes must be" in capsys.readouterr().err
-    assert main(["evaluate", "results/biped/best.npz", "--scenarios", "windy"]) == 2
+    assert main(["evaluate", "results/paper/biped/best.npz", "--scenarios", "windy"]) == 2
     assert "choose paper, goals, robust" in capsys.readouterr().err
-    assert main(["evaluate", "results/biped/best.npz", "--steps", "0"]) == 2
+    assert main(["evaluate", "results/paper/biped/best.npz", "--steps", "0"]) == 2
     assert "--steps must be a whole number of ticks" in capsys.readouterr().err
 
 
 def test_evaluate_runs_episodes_of_the_length_asked(capsys):
     import json
 
-    assert main(["evaluate", "results/biped/best.npz", "--episodes", "1", "--steps", "90",
+    assert main(["evaluate", "results/paper/biped/best.npz", "--episodes", "1", "--steps", "90",
                  "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["steps"] == 90
@@ -93,7 +94,7 @@ def test_evaluate_a_rig_genome_on_a_servo_parameter_file(tmp_path, capsys):
     b = trex.evaluate(g, episodes=1, servo_params=servo)
     # the defaults are the rig's own (sim/ holds them to 6 significant digits)
     assert a.rows[0]["fitness"] == pytest.approx(b.rows[0]["fitness"], rel=1e-5)
-    assert main(["evaluate", "results/biped/best.npz", "--servo-params", str(servo)]) == 2
+    assert main(["evaluate", "results/paper/biped/best.npz", "--servo-params", str(servo)]) == 2
     capsys.readouterr()
     png = tmp_path / "paths.png"
     assert main(["evaluate", str(g), "--scenarios", "goals", "--episodes", "3", "--plot",

@@ -187,7 +187,7 @@ def test_replay_renders_headless_without_mujoco_gl_set(tmp_path):
     env = {k: v for k, v in os.environ.items()
            if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
     gif = tmp_path / "gait.gif"
-    r = subprocess.run([sys.executable, "-m", "trex.cli", "replay", "results/tail/best.npz",
+    r = subprocess.run([sys.executable, "-m", "trex.cli", "replay", "results/paper/tail/best.npz",
                         "--steps", "20", "--video", str(gif)], capture_output=True, text=True,
                        env=env, timeout=120)
     assert r.returncode == 0, r.stderr

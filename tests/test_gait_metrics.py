@@ -12,7 +12,7 @@ from trex.cli import main
 
 @pytest.fixture(scope="module")
 def tail():
-    return trex.replay("results/tail/best.npz", steps=1200, audit=True).to_dict()
+    return trex.replay("results/paper/tail/best.npz", steps=1200, audit=True).to_dict()
 
 
 def test_the_ground_carries_the_weight_and_impulses_balance(tail):
@@ -37,7 +37,7 @@ def test_figures_are_in_their_ranges(tail):
 
 
 def test_replay_prints_the_gait(capsys):
-    assert main(["replay", "results/tail/best.npz", "--steps", "300"]) == 0
+    assert main(["replay", "results/paper/tail/best.npz", "--steps", "300"]) == 0
     out = capsys.readouterr().out
     assert "gait:" in out and "weight on feet" in out
 
@@ -134,7 +134,7 @@ def test_the_contact_fall_rule_is_the_first_touch_of_head_neck_torso_or_tail():
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from tests.conftest import built
 
-    g = trex.read_genome("results/biped/best.npz")
+    g = trex.read_genome("results/paper/biped/best.npz")
     rng = np.random.default_rng(3)  # unevolved brains: most of them fall within seconds
     genomes = rng.uniform(-0.25, 0.25, (6, g.vector.size))
     out = {}

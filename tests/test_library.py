@@ -11,7 +11,7 @@ import trex
 from controller.errors import ConfigError, TrexError
 from trex.cli import main
 
-TAIL = "results/tail/best.npz"
+TAIL = "results/paper/tail/best.npz"
 
 
 def test_the_documented_contract(tmp_path):

@@ -1,12 +1,15 @@
 """The committed results still hold with the current code, and hold to their figures.
 
-Each committed best genome (results/<model>/best.npz) is replayed for its 50 s episode:
-E is bit-identical to its committed replay.json; it never falls by the contact rule; its
-outcome belongs to the gait, not to the step (closest and final eye distance agree within
-max(0.3 m, 10 %), and the fall verdict too, at half the physics timestep: issue 14, item
-1); and its gait meets the figures in FIGURES. Those are issue 14's (item 6) where the
-gait meets them, else what it measured when it was committed (marked "not yet"), so a
-change that makes a gait worse fails here instead of silently.
+Each committed genome is replayed for its 50 s episode on the paper scenario: the robust
+gaits (results/<model>/best.npz, evolved over scenarios with the steering reflex, issue 15)
+and the single-scenario ones (results/paper/<model>/best.npz, issue 14's run folders; the
+same file is results/<model>/paper.npz). E is bit-identical to its committed replay.json;
+it never falls by the contact rule; its outcome belongs to the gait, not to the step
+(closest and final eye distance agree within max(0.3 m, 10 %), and the fall verdict too,
+at half the physics timestep: issue 14, item 1); and its gait meets the figures in
+FIGURES. Those are issue 14's (item 6) where the gait meets them, else what it measured
+when it was committed (marked "not yet"), so a change that makes a gait worse fails here
+instead of silently.
 """
 
 from __future__ import annotations
@@ -22,14 +25,35 @@ from sim.evaluator import EpisodeSpec, PopulationEvaluator
 from sim.variants import morphology
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
-MODELS = [m for m in ("tail", "biped", "anatomical") if (RESULTS / m / "replay.json").is_file()]
+MODELS = ("tail", "biped", "anatomical")
+FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}") if (RESULTS / f / "replay.json").is_file()]
 
-# model -> figure -> (low, high); None: unbounded on that side. Issue 14's figure where the
+# folder -> figure -> (low, high); None: unbounded on that side. Issue 14's figure where the
 # committed gait meets it; "not yet": what it measured when committed, a little slack.
 FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
-    "tail": {
+    "tail": {  # the robust, steering tail gait
         "tail_share": (None, 0.25),  # the tail-support rule: it may rest on its tail …
         "tail_push_n_s": (None, 0.0),  # … but never be pushed along by it
+        "head_neck_torso_share": (None, 0.0),
+        "min_eye_distance_m": (None, 1.5),
+        "final_eye_distance_m": (None, 1.5),  # arrives and stays
+        "abs_final_pitch_deg": (None, 20.0),
+        "slip_per_distance": (None, 0.42),  # not yet: ≤ 0.10
+        "peak_ground_force_bw": (None, 3.7),  # not yet: ≤ 2.5
+        "speed_until_arrival_m_s": (0.43, None),  # not yet: ≥ 0.8
+    },
+    "biped": {  # the robust, steering biped gait
+        "feet_share": (0.99, None),
+        "abs_final_pitch_deg": (None, 20.0),
+        "slip_per_distance": (None, 0.38),  # not yet: ≤ 0.10
+        "speed_until_arrival_m_s": (0.18, None),  # not yet: ≥ 0.8
+        "peak_ground_force_bw": (None, 3.0),  # not yet: ≤ 2.5
+        "min_eye_distance_m": (None, 1.75),  # not yet: ≤ 1.5
+        "final_eye_distance_m": (None, 1.85),  # not yet: ≤ 1.5
+    },
+    "paper/tail": {
+        "tail_share": (None, 0.25),
+        "tail_push_n_s": (None, 0.0),
         "head_neck_torso_share": (None, 0.0),
         "speed_until_arrival_m_s": (0.8, None),
         "min_eye_distance_m": (None, 1.5),
@@ -38,7 +62,7 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "peak_ground_force_bw": (None, 3.9),  # not yet: ≤ 2.5
         "final_eye_distance_m": (None, 30.0),  # not yet: ≤ 1.5 (it walks on past the goal)
     },
-    "biped": {
+    "paper/biped": {
         "feet_share": (0.99, None),
         "abs_final_pitch_deg": (None, 20.0),
         "slip_per_distance": (None, 0.26),  # not yet: ≤ 0.10
@@ -48,31 +72,46 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "final_eye_distance_m": (None, 5.5),  # not yet: ≤ 1.5
     },
 }
-# Does the closest eye distance agree at half the step? The tail gait's path drifts 0.9 m
-# further from the goal at 1/960 s (not yet); its fall verdict and final distance agree.
-CLOSEST_AGREES = {"tail": False, "biped": True}
+# Does the closest eye distance agree at half the step? The single-scenario tail gait's
+# path drifts 0.9 m further from the goal at 1/960 s (not yet); its fall verdict and final
+# distance agree.
+CLOSEST_AGREES = {"tail": True, "biped": True, "paper/tail": False, "paper/biped": True}
 
 
 def agree(a: float, b: float) -> bool:
     return abs(a - b) <= max(0.3, 0.1 * max(a, b))
 
 
-@pytest.fixture(scope="module", params=MODELS)
+@pytest.fixture(scope="module", params=FOLDERS)
 def committed(request):
-    model = request.param
-    path = RESULTS / model / "best.npz"
-    return model, path, trex.replay(path).to_dict()
+    folder = request.param
+    path = RESULTS / folder / "best.npz"
+    return folder, path, trex.replay(path).to_dict()
+
+
+def _model(folder: str) -> str:
+    return folder.rsplit("/", 1)[-1]
 
 
 def test_replays_bit_for_bit(committed):
-    model, path, rep = committed
-    saved = json.loads((RESULTS / model / "replay.json").read_text())
-    assert trex.read_genome(path, model=model).steps == 3000  # the paper's 50 s
+    folder, path, rep = committed
+    saved = json.loads((RESULTS / folder / "replay.json").read_text())
+    assert trex.read_genome(path, model=_model(folder)).steps == 3000  # the paper's 50 s
     assert rep["fitness"] == saved["fitness"]
 
 
+@pytest.mark.parametrize("model", [m for m in MODELS if (RESULTS / m / "paper.npz").is_file()])
+def test_the_single_scenario_genome_sits_beside_the_robust_one(model):
+    """issue 15: the robust gait is results/<model>/best.npz, the paper's is paper.npz."""
+    paper = (RESULTS / model / "paper.npz").read_bytes()
+    assert paper == (RESULTS / "paper" / model / "best.npz").read_bytes()
+    assert (RESULTS / model / "best.npz").read_bytes() != paper
+    assert trex.read_genome(RESULTS / model / "best.npz").brain.steer_gain != 0
+
+
 def test_never_falls_and_the_outcome_belongs_to_the_gait(committed):
-    model, path, rep = committed
+    folder, path, rep = committed
+    model = _model(folder)
     assert not rep["fell"], rep["fell_time_s"]
     g = trex.read_genome(path, model=model)
     m = morphology(model)
@@ -82,14 +121,14 @@ def test_never_falls_and_the_outcome_belongs_to_the_gait(committed):
     assert bool(r.fell[0]) == rep["fell"]
     assert agree(float(r.final_eye_distance_m[0]), rep["final_eye_distance_m"])
     closest = float(r.min_eye_distance_m[0])
-    if CLOSEST_AGREES[model]:
+    if CLOSEST_AGREES[folder]:
         assert agree(closest, rep["min_eye_distance_m"])
     else:  # not yet: hold it to what it measured (0.87 m vs 1.79 m)
         assert abs(closest - rep["min_eye_distance_m"]) <= 1.0
 
 
 def test_the_gait_holds_its_figures(committed):
-    model, _path, rep = committed
+    folder, _path, rep = committed
     g = rep["gait"]
     values = {
         "feet_share": g["vertical_impulse_share"]["feet"],
@@ -103,7 +142,7 @@ def test_the_gait_holds_its_figures(committed):
         "final_eye_distance_m": rep["final_eye_distance_m"],
         "abs_final_pitch_deg": abs(rep["final_pitch_deg"]),
     }
-    for name, (lo, hi) in FIGURES[model].items():
+    for name, (lo, hi) in FIGURES[folder].items():
         v = values[name]
         assert v is not None, name
         assert lo is None or v >= lo, (name, v)

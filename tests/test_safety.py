@@ -29,7 +29,7 @@ from tests.conftest import wait_until
 from trex.models import calibration_for_model
 from trex.run_folder import RunFolder
 
-TAIL = "results/tail/best.npz"
+TAIL = "results/paper/tail/best.npz"
 TORQUE_ENABLE, BUS_WATCHDOG = 64, 98
 
 

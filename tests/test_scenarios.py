@@ -16,7 +16,7 @@ STEPS = 150
 
 @pytest.fixture(scope="module")
 def biped():
-    g = read_genome("results/biped/best.npz")
+    g = read_genome("results/paper/biped/best.npz")
     b = built("biped")
     with PopulationEvaluator(b, g.brain, EpisodeSpec(steps=STEPS, record=True),
                              workers=2) as ev:
@@ -129,7 +129,7 @@ def test_a_push_on_the_rig_is_scaled_by_froude():
 
 
 def test_early_stopped_rows_in_a_batch_of_worlds_run_as_they_would_alone():
-    g = read_genome("results/biped/best.npz")
+    g = read_genome("results/paper/biped/best.npz")
     b = built("biped")
     weak = Scenario(push_time_s=0.5, push_speed_m_s=5.0, push_direction_deg=90.0)  # falls
     chosen = worlds(b, Scenario(), weak, Scenario(bearing_deg=20.0, delay_ticks=1))
@@ -157,7 +157,7 @@ def test_evolution_over_scenarios_resumes_to_the_same_run(tmp_path):
 
     cfg = {"model": "biped", "population": 6, "steps": 60, "workers": 2, "seed": 5,
            "scenarios": "robust", "scenarios_per_genome": 2, "step_check": True,
-           "init_genome": "results/biped/best.npz"}
+           "init_genome": "results/paper/biped/best.npz"}
     trex.evolve({**cfg, "generations": 3}, out=tmp_path / "a")
     trex.evolve({**cfg, "generations": 1}, out=tmp_path / "b")
     trex.evolve({**cfg, "generations": 3}, out=tmp_path / "b", resume=True)

@@ -11,7 +11,7 @@ from controller.errors import TrexError
 from tests.conftest import built
 from trex.cli import main
 
-TAIL = "results/tail/best.npz"
+TAIL = "results/paper/tail/best.npz"
 
 
 def test_trajectory_holds_every_tick_and_loads_without_pickle(tmp_path):
