@@ -55,6 +55,7 @@ SWEEP_S = 6.0
 SWING_LIFT_RAD = 1.0
 SWING_S = 4.0
 VELOCITY_WEIGHT_S = 0.05
+FIT_RANGE = 4.0  # the mechanics are fitted within ÷ 4 … × 4 of the datasheet defaults
 MECHANICS = ("armature_kgm2", "friction_coulomb_nm", "friction_stribeck_nm",
              "friction_viscous_nms", "gearbox_efficiency")
 
@@ -288,14 +289,27 @@ def fit(rec: Recording, servo_model: str, model: ServoModel, arm: Load
         return np.nan_to_num(r, nan=1.0)
 
     x0 = np.log([start[n] for n in MECHANICS])
+    # Within FIT_RANGE × the datasheet either way (a servo of this model, not another).
+    # Bounded, the solver also scales its steps to the box: on 16 bench recordings every
+    # checked parameter came back within 7.2 %, where unbounded fits stopped 17-45 % off on
+    # 4 of them (docs/servo-model.md).
+    box = (x0 - np.log(FIT_RANGE), x0 + np.log(FIT_RANGE))
     # A 1 % difference step: at 2 % the Jacobian straddles the stick-slip and firmware-tick
-    # kinks, and on 3 of 8 recorded benches the fit stopped early with viscous against
-    # Coulomb friction traded 17-45 % off (and once Stribeck 6.5 ×); at 1 % all 8 came back
-    # within 13 %, each at a lower cost.
-    sol = least_squares(residual, x0, diff_step=0.01, max_nfev=80, xtol=1e-6, ftol=1e-8)
+    # kinks and the fit stopped early, viscous traded against Coulomb friction.
+    options = {"diff_step": 0.01, "max_nfev": 80, "xtol": 1e-6, "ftol": 1e-8, "bounds": box}
+    sol = least_squares(residual, x0, **options)
+    # A second start halfway back to the datasheet's friction: the cost has local minima
+    # where one friction term runs away (Stribeck 6.5 × once); the lower cost is kept.
+    friction = [MECHANICS.index(n) for n in MECHANICS if n.startswith("friction")]
+    x1 = sol.x.copy()
+    x1[friction] = 0.5 * (x1[friction] + x0[friction])
+    again = least_squares(residual, x1, **options)
+    evaluations = int(sol.nfev + again.nfev)
+    if again.cost < sol.cost:
+        sol = again
     fitted = params_of(sol.x)
     return fitted, {"electrics": {"resistance_ohm": r, "kt_nm_per_a": kt},
-                    "fit_evaluations": int(sol.nfev)}
+                    "fit_evaluations": evaluations}
 
 
 def identify(port: str, dxl_id: int, arm_mass_kg: float, arm_length_m: float,
