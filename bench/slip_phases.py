@@ -44,7 +44,7 @@ class SlipAudit(NamedTuple):
 def audit(path: str) -> SlipAudit:
     from controller.brain import CONTROL_DT
     from sim.builder import build_spec
-    from sim.contacts import LOADED_BW, body_weight_n
+    from sim.contacts import LOADED_BW, body_weight_n, material_velocity
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from sim.readout import SensorLayout
     from sim.variants import morphology
@@ -66,7 +66,7 @@ def audit(path: str) -> SlipAudit:
         c = sd[:, sl[f"contact_{side}_foot"]]  # found, force (world), load centroid
         force, centroid = c[:, 1:4], c[:, 4:7]
         pos, vel, omega = (sd[:, sl[f"{side}_sole_{k}"]] for k in ("pos", "linvel", "angvel"))
-        v = vel + np.cross(omega, centroid - pos)  # the material under the load
+        v = material_velocity(centroid, pos, vel, omega)
         speed = np.hypot(v[:, 0], v[:, 1])
         loaded = force[:, 2] > LOADED_BW * weight
         edges = np.flatnonzero(np.diff(np.r_[0, loaded.astype(int), 0]))

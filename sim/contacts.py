@@ -66,6 +66,13 @@ class ContactSummary(NamedTuple):
                                 for f in ContactSummary._fields))
 
 
+def material_velocity(centroid: np.ndarray, sole_pos: np.ndarray, sole_vel: np.ndarray,
+                      sole_omega: np.ndarray) -> np.ndarray:
+    """The velocity of the foot's material at its load centroid, (..., 3): the sole's
+    v + ω × (centroid − sole). Its horizontal part while loaded is slip."""
+    return sole_vel + np.cross(sole_omega, centroid - sole_pos)
+
+
 def _starts(layout: SensorLayout, names) -> np.ndarray:
     return np.array([layout.slices[n].start for n in names], dtype=int)
 
@@ -141,7 +148,7 @@ class ContactAccumulator:
         fz = f[..., :2]
         centroid, pos, vel, omega = (f[..., 2 + 6 * i: 8 + 6 * i].reshape(*f.shape[:2], 2, 3)
                                      for i in range(4))
-        v = vel + np.cross(omega, centroid - pos)  # the material under the load
+        v = material_velocity(centroid, pos, vel, omega)
         threshold = LOADED_BW * self.weight[rows]
         loaded = fz > threshold[:, None, None]
         self.slip[rows] += (np.hypot(v[..., 0], v[..., 1]) * loaded).sum(axis=1) * self.h

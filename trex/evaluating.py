@@ -10,10 +10,9 @@ GIL).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -124,13 +123,12 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
         base = base.with_changes(servo=rig_actuator(servo_model, params))
     built = build_spec(base, scale=g.scale, name=name)
     if steps is not None:
-        g = dataclasses.replace(g, steps=steps)
+        g = replace(g, steps=steps)
     worlds, rows = episodes_on(built, g.vector, g.brain, g.steps, chosen, workers)
     if plot is not None:
         _plot(built, g, worlds, rows, f"{name}: {scenarios_spec} scenarios, seed {seed}", plot,
               workers)
-    return dataclasses.replace(summarise(str(genome), name, scenarios_spec, seed, rows),
-                               steps=g.steps)
+    return summarise(str(genome), name, scenarios_spec, seed, rows, g.steps)
 
 
 def episodes_on(built, vector: np.ndarray, brain, steps: int, chosen: list[Scenario],
@@ -146,13 +144,13 @@ def episodes_on(built, vector: np.ndarray, brain, steps: int, chosen: list[Scena
     return worlds, _rows(r, steps, built.scale, chosen)
 
 
-def summarise(genome: str, model: str, spec: str, seed: int, rows: list[dict[str, Any]]
-              ) -> EvaluationReport:
+def summarise(genome: str, model: str, spec: str, seed: int, rows: list[dict[str, Any]],
+              steps: int | None = None) -> EvaluationReport:
     k = sum(r["success"] for r in rows)
     arrivals = [r["arrival_time_s"] for r in rows if r["arrival_time_s"] is not None]
     return EvaluationReport(genome, model, spec, seed, len(rows), k, k / len(rows),
                             wilson(k, len(rows)),
-                            float(np.median(arrivals)) if arrivals else None, rows)
+                            float(np.median(arrivals)) if arrivals else None, rows, steps)
 
 
 def _plot(built, g, worlds, rows, title: str, out, workers: int) -> None:
