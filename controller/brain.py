@@ -60,6 +60,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
     "steer_max": (0, 2.0)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m")
+FLAGS = ("mirror_right_turns",)
 
 
 @dataclass(frozen=True)
@@ -92,11 +93,20 @@ class BrainConfig:
     # A skew past 1 reverses the inner hip's swing: that leg steps back, a tighter turn.
     steer_gain: float = 0.0
     steer_max: float = 0.9
+    # Bilateral symmetry (docs/controller.md, "Mirrored turns"): an individual whose
+    # destination lies to the right when first seen runs mirrored for the episode, left
+    # and right swapped in all it senses and drives, so that every right turn is the
+    # gait's own left turn. False: one side for all, as for every genome before it.
+    mirror_right_turns: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("outputs", "ranges"):
+                continue
+            if f.name in FLAGS:
+                if not isinstance(v, bool):
+                    raise ConfigError(f"brain.{f.name} must be true or false, got {v!r}")
                 continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ConfigError(f"brain.{f.name} must be a finite number, got {v!r}")
@@ -187,6 +197,7 @@ def joint_roles(joint_names: tuple[str, ...]) -> dict[str, int]:
 _COLUMNS = ("u_left", "u_left", "u_right", "u_right", "rate_scale", "fatigue", "hip_offset",
             "output_gain")
 _RATE, _FATIGUE, _OFFSET, _GAIN = 4, 5, 6, 7
+_SIDES_SWAPPED = [2, 3, 0, 1]  # the four tonic columns, the right pair's first
 PAD_COLUMNS = 16
 
 
@@ -215,6 +226,9 @@ class Controller:
         # (left, right) hip and ankle columns, for the steering reflex's per-leg swing
         self._steer_hips = [lh, rh]
         self._steer_ankles = [roles["left_ankle"], roles["right_ankle"]]
+        # Joint order with left and right swapped: the mirror's permutation.
+        self._swap_sides = [roles[f"{'right' if n.startswith('left') else 'left'}"
+                                  f"{n[n.index('_'):]}"] for n in self.joint_names]
         self.lower = np.asarray(limits.lower, dtype=float)
         self.upper = np.asarray(limits.upper, dtype=float)
         self.stance = np.clip(np.asarray(stance, dtype=float), self.lower, self.upper)
@@ -273,6 +287,9 @@ class Controller:
         self.parameters = np.tile(self._derive0_col.T, (self.population, 1))
         self._features[:] = 0.0
         self._feedback[:] = 0.0
+        self.mirrored = np.zeros(self.population, dtype=bool)  # decided at the first sight
+        self._sided = np.zeros(self.population, dtype=bool)
+        self._sides_fixed = False
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -297,15 +314,52 @@ class Controller:
         gate = (d - self.config.stop_radius_m * k) / (self.config.stop_ramp_m * k)
         return np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)  # both lost: walk on
 
-    def steering(self, geometry: EyeGeometry) -> np.ndarray:
-        """(P,): the reflex's swing skew s, from the eyes' mean bearing of the destination."""
+    def steering_bearing(self, geometry: EyeGeometry) -> np.ndarray:
+        """(P,): the eyes' mean bearing of the destination, rad, positive to the left."""
         # The circular mean: with the goal behind, the eyes read +π and −π, which an
         # arithmetic mean would take for dead ahead.
         # One eye lost: the other still steers; both lost: straight on.
         a = np.reshape(geometry.angle, (self.population, 2))
-        bearing = np.arctan2(np.nansum(np.sin(a), axis=1), np.nansum(np.cos(a), axis=1))
-        return np.clip(self.config.steer_gain * bearing, -self.config.steer_max,
-                       self.config.steer_max)
+        return np.arctan2(np.nansum(np.sin(a), axis=1), np.nansum(np.cos(a), axis=1))
+
+    def steering(self, geometry: EyeGeometry) -> np.ndarray:
+        """(P,): the reflex's swing skew s, from the eyes' mean bearing of the destination."""
+        return np.clip(self.config.steer_gain * self.steering_bearing(geometry),
+                       -self.config.steer_max, self.config.steer_max)
+
+    def _mirror_in(self, geometry: EyeGeometry, q: np.ndarray) -> tuple[EyeGeometry,
+                                                                          np.ndarray]:
+        """What the mirrored individuals' controllers see: the eyes swapped and their
+        bearings negated, each joint's deviation from stance read as its twin's."""
+        if not self._sides_fixed:
+            # Each side is fixed at the first tick the eyes see the goal (on the rig the
+            # camera may not have the tag yet), while the start ramp still blends the legs
+            # in: after it, a swap would hand each walking leg the other's phase.
+            seen = np.isfinite(np.reshape(geometry.angle, (self.population, 2))).any(axis=1)
+            new = seen & ~self._sided
+            self.mirrored[new] = self.steering_bearing(geometry)[new] < 0.0
+            self._sided |= seen
+            self._sides_fixed = bool(self._sided.all()) or self.time >= self.config.ramp_s
+        m = self.mirrored
+        if not m.any():
+            return geometry, q
+        d = np.reshape(geometry.distance, (self.population, 2)).copy()
+        a = np.reshape(geometry.angle, (self.population, 2)).copy()
+        d[m] = d[m, ::-1]
+        a[m] = -a[m, ::-1]
+        q = np.array(q, dtype=float)
+        q[m] = (q[m] - self.stance)[:, self._swap_sides] + self.stance
+        return EyeGeometry(d, a), q
+
+    def _mirror_out(self, targets: np.ndarray) -> np.ndarray:
+        """The mirrored individuals' targets back in the body's own left and right."""
+        m = self.mirrored
+        if m.any():
+            targets[m] = (targets[m] - self.stance)[:, self._swap_sides] + self.stance
+            p = self.parameters.copy()
+            p[m, :4] = p[m][:, _SIDES_SWAPPED]
+            self.parameters = p
+        return targets
 
     def _steer(self, targets: np.ndarray, geometry: EyeGeometry, y: np.ndarray) -> np.ndarray:
         """Each hip's oscillating part × (1 ∓ s), left/right; the ankle takes the change
@@ -328,6 +382,9 @@ class Controller:
             joint_positions, (self.population, -1))
         if geometry is None:
             geometry = eye_geometry(body)
+        body_geometry = geometry  # arrival is judged by the nearer eye: side-free
+        if self.config.mirror_right_turns:
+            geometry, q = self._mirror_in(geometry, q)
         x = raw_inputs(geometry, q[:, self._hips], out=self.ann.inputs[:, :N_INPUTS])
         # Everything below is neuron-major, (rows, width): contiguous rows (see cpg.py).
         P, f = self.population, self._features
@@ -336,7 +393,7 @@ class Controller:
         p = pt.T
         self.parameters = p[:P, : len(_COLUMNS)]
         if self.config.stop_radius_m:
-            pt[:4, :P] *= self._arrival_gate(body, geometry)
+            pt[:4, :P] *= self._arrival_gate(body, body_geometry)
         fb: float | np.ndarray = 0.0
         if self.config.feedback_gain:
             # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.
@@ -353,6 +410,8 @@ class Controller:
         targets = (self._targets_of_t @ f)[:, :P].T
         if self.config.steer_gain:
             targets = self._steer(targets, geometry, y[:, :P])
+        if self.config.mirror_right_turns:
+            targets = self._mirror_out(targets)
         self.time += self.config.dt
         self.ticks += 1
         if self.time < self.config.ramp_s:

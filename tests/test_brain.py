@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -273,3 +274,56 @@ def test_the_steering_reflex_skews_each_hips_swing_by_the_goals_bearing(outputs)
     assert abs(on.steering(eye_geometry(behind))[0]) == most
     with pytest.raises(ConfigError, match="steer_max"):
         BrainConfig(steer_max=2.5)
+
+
+def _mirror_world(body, q):
+    """The same world seen in a mirror across the body's sagittal plane (y → −y)."""
+    flip = np.array([1.0, -1.0, 1.0])
+    return body._replace(eye_pos=body.eye_pos[..., ::-1, :] * flip,
+                         eye_dir=body.eye_dir[..., ::-1, :] * flip,
+                         destination=body.destination * flip, roll=-body.roll), q[..., SWAP]
+
+
+SWAP = [3, 4, 5, 0, 1, 2]  # the joints' order with left and right swapped
+
+
+def test_a_mirrored_world_gets_the_mirror_image_of_the_controllers_answer():
+    rng = np.random.default_rng(12)
+    g = rng.uniform(-4, 4, genome.N_GENES)
+    config = BrainConfig(feedback_gain=0.3, steer_gain=-2.0, steer_max=0.9, stop_radius_m=1.0,
+                         mirror_right_turns=True)
+    plain = _controller(g, dataclasses.replace(config, mirror_right_turns=False))
+    both = _controller(np.stack([g, g]), config)  # row 0 this world, row 1 its mirror image
+    turn = math.radians(20)  # the goal 20° to the left at the first tick
+    left = body_state([[[0, 0.3, 4], [0, -0.3, 4]]], [[math.cos(-turn), math.sin(-turn), 0]] * 2)
+    for t in range(300):
+        body = left if t == 0 else random_body(rng, 1)
+        q = STANCE + rng.normal(0, 0.2, (1, 6))
+        image, q_image = _mirror_world(body, q)
+        pair = type(body)(*(np.concatenate([a, b]) for a, b in zip(body, image, strict=True)))
+        out = both.tick(pair, np.concatenate([q, q_image]))
+        np.testing.assert_array_equal(out[0], plain.tick(body, q)[0])  # goal left: as before
+        np.testing.assert_allclose(out[1], out[0][SWAP], rtol=0, atol=1e-12)
+    assert list(both.mirrored) == [False, True]
+    # the parameters are reported in the body's own sides
+    assert both.parameter("u_left")[1] == both.parameter("u_right")[0]
+    with pytest.raises(ConfigError, match="mirror_right_turns must be true or false"):
+        BrainConfig(mirror_right_turns=1)  # type: ignore[arg-type]
+
+
+def test_the_side_is_chosen_when_the_goal_is_first_seen_during_the_start_ramp():
+    g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
+    c = _controller(np.stack([g, g, g]), BrainConfig(mirror_right_turns=True, ramp_s=1.0))
+    turn = math.radians(-20)  # the goal 20° to the right
+    right = body_state([[[0, 0.3, 4], [0, -0.3, 4]]] * 3,
+                       [[math.cos(-turn), math.sin(-turn), 0]] * 2)
+
+    def seeing(rows):
+        return right._replace(eye_pos=np.where(np.isin(np.arange(3), rows)[:, None, None],
+                                               right.eye_pos, np.nan))
+
+    # row 0 sees the goal from the start, row 1 from 0.5 s, row 2 only after the 1 s ramp
+    for t in range(90):
+        c.tick(seeing([0] if t < 30 else [0, 1] if t <= 60 else [0, 1, 2]),
+               np.tile(STANCE, (3, 1)))
+    assert list(c.mirrored) == [True, True, False]

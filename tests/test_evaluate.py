@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -102,3 +103,23 @@ def test_evaluate_a_rig_genome_on_a_servo_parameter_file(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["evaluate", str(g), "--plot", str(tmp_path / "paths.jpg")]) == 2
     assert "--plot" in capsys.readouterr().err
+
+
+def test_a_right_turn_is_the_mirror_image_of_the_left_turn_in_the_physics():
+    """The body is left-right symmetric, so with mirror_right_turns the walk to a goal 20°
+    right is the walk to 20° left in a mirror, contact for contact (5 s of the tail gait)."""
+    from sim.builder import build_spec
+    from sim.variants import morphology
+    from trex.evaluating import episodes_on
+    from trex.genomes import read_genome
+
+    g = read_genome("results/tail/best.npz")
+    built = build_spec(morphology(g.model), scale=g.scale, name=g.model)
+    brain = dataclasses.replace(g.brain, mirror_right_turns=True)
+    turns = [Scenario(bearing_deg=b, distance_m=15, seed=0) for b in (20, -20)]
+    _, (left, right) = episodes_on(built, g.vector, brain, 300, turns, 1)
+    for key in ("fitness", "forward_distance_m", "final_eye_distance_m"):
+        assert right[key] == pytest.approx(left[key], rel=1e-9), key
+    plain = dataclasses.replace(g.brain, mirror_right_turns=False)
+    _, (_, plain_right) = episodes_on(built, g.vector, plain, 300, turns, 1)
+    assert abs(plain_right["fitness"] - left["fitness"]) > 1.0  # without it, not a mirror
