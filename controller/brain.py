@@ -198,6 +198,7 @@ _COLUMNS = ("u_left", "u_left", "u_right", "u_right", "rate_scale", "fatigue", "
             "output_gain")
 _RATE, _FATIGUE, _OFFSET, _GAIN = 4, 5, 6, 7
 _SIDES_SWAPPED = [2, 3, 0, 1]  # the four tonic columns, the right pair's first
+SIDE_WINDOW = 0.2  # of the start ramp: when a mirrored individual's side may still be chosen
 PAD_COLUMNS = 16
 
 
@@ -327,29 +328,37 @@ class Controller:
         return np.clip(self.config.steer_gain * self.steering_bearing(geometry),
                        -self.config.steer_max, self.config.steer_max)
 
-    def _mirror_in(self, geometry: EyeGeometry, q: np.ndarray) -> tuple[EyeGeometry,
-                                                                          np.ndarray]:
+    def _choose_sides(self, geometry: EyeGeometry) -> None:
+        """Fix each individual's side at the first tick its eyes see the goal, inside the
+        first SIDE_WINDOW of the start ramp (on the rig the camera may not have the tag
+        at once): while the blend is near the start pose a swap costs the legs almost no
+        jump; later it would hand each walking leg the other's phase."""
+        if self.ticks and self.time >= SIDE_WINDOW * self.config.ramp_s:
+            self._sides_fixed = True  # still unseen: the body's own sides
+            return
+        seen = np.isfinite(np.reshape(geometry.angle, (self.population, 2))).any(axis=1)
+        new = seen & ~self._sided
+        self.mirrored[new] = self.steering_bearing(geometry)[new] < 0.0
+        self._sided |= seen
+        self._sides_fixed = bool(self._sided.all())
+
+    def _mirror_in(self, geometry: EyeGeometry, hips: np.ndarray) -> tuple[EyeGeometry,
+                                                                             np.ndarray]:
         """What the mirrored individuals' controllers see: the eyes swapped and their
-        bearings negated, each joint's deviation from stance read as its twin's."""
+        bearings negated, each hip's deviation from stance read as its twin's (the hips
+        are the only joints the controller reads)."""
         if not self._sides_fixed:
-            # Each side is fixed at the first tick the eyes see the goal (on the rig the
-            # camera may not have the tag yet), while the start ramp still blends the legs
-            # in: after it, a swap would hand each walking leg the other's phase.
-            seen = np.isfinite(np.reshape(geometry.angle, (self.population, 2))).any(axis=1)
-            new = seen & ~self._sided
-            self.mirrored[new] = self.steering_bearing(geometry)[new] < 0.0
-            self._sided |= seen
-            self._sides_fixed = bool(self._sided.all()) or self.time >= self.config.ramp_s
+            self._choose_sides(geometry)
         m = self.mirrored
         if not m.any():
-            return geometry, q
+            return geometry, hips
         d = np.reshape(geometry.distance, (self.population, 2)).copy()
         a = np.reshape(geometry.angle, (self.population, 2)).copy()
         d[m] = d[m, ::-1]
         a[m] = -a[m, ::-1]
-        q = np.array(q, dtype=float)
-        q[m] = (q[m] - self.stance)[:, self._swap_sides] + self.stance
-        return EyeGeometry(d, a), q
+        centre = self.stance[self._hips]
+        hips[m] = hips[m, ::-1] - centre[::-1] + centre
+        return EyeGeometry(d, a), hips
 
     def _mirror_out(self, targets: np.ndarray) -> np.ndarray:
         """The mirrored individuals' targets back in the body's own left and right."""
@@ -383,9 +392,10 @@ class Controller:
         if geometry is None:
             geometry = eye_geometry(body)
         body_geometry = geometry  # arrival is judged by the nearer eye: side-free
+        hips = q[:, self._hips]
         if self.config.mirror_right_turns:
-            geometry, q = self._mirror_in(geometry, q)
-        x = raw_inputs(geometry, q[:, self._hips], out=self.ann.inputs[:, :N_INPUTS])
+            geometry, hips = self._mirror_in(geometry, np.array(hips, dtype=float))
+        x = raw_inputs(geometry, hips, out=self.ann.inputs[:, :N_INPUTS])
         # Everything below is neuron-major, (rows, width): contiguous rows (see cpg.py).
         P, f = self.population, self._features
         self.ann.forward_tanh(out=self._ann_out[:4, :P].T)

@@ -298,6 +298,8 @@ def test_a_mirrored_world_gets_the_mirror_image_of_the_controllers_answer():
     left = body_state([[[0, 0.3, 4], [0, -0.3, 4]]], [[math.cos(-turn), math.sin(-turn), 0]] * 2)
     for t in range(300):
         body = left if t == 0 else random_body(rng, 1)
+        if 100 <= t < 160:  # the left eye 0.6 m from the goal: the arrival reflex acts
+            body = body._replace(destination=body.eye_pos[:, 0] + [0.5, 0.3, -4.0])
         q = STANCE + rng.normal(0, 0.2, (1, 6))
         image, q_image = _mirror_world(body, q)
         pair = type(body)(*(np.concatenate([a, b]) for a, b in zip(body, image, strict=True)))
@@ -311,19 +313,28 @@ def test_a_mirrored_world_gets_the_mirror_image_of_the_controllers_answer():
         BrainConfig(mirror_right_turns=1)  # type: ignore[arg-type]
 
 
-def test_the_side_is_chosen_when_the_goal_is_first_seen_during_the_start_ramp():
+def test_the_side_is_chosen_when_the_goal_is_first_seen_early_in_the_start_ramp():
     g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
-    c = _controller(np.stack([g, g, g]), BrainConfig(mirror_right_turns=True, ramp_s=1.0))
-    turn = math.radians(-20)  # the goal 20° to the right
-    right = body_state([[[0, 0.3, 4], [0, -0.3, 4]]] * 3,
-                       [[math.cos(-turn), math.sin(-turn), 0]] * 2)
+    config = BrainConfig(mirror_right_turns=True, ramp_s=1.0)
+    c = _controller(np.stack([g, g, g, g]), config)
+    turn = math.radians(-20)  # the goal 20° to the right for rows 0-2, dead ahead for row 3
+    facing = np.array([[math.cos(-turn), math.sin(-turn), 0]] * 3 + [[1, 0, 0]])
+    right = body_state([[[0, 0.3, 4], [0, -0.3, 4]]] * 4, facing[:, None, :])
 
     def seeing(rows):
-        return right._replace(eye_pos=np.where(np.isin(np.arange(3), rows)[:, None, None],
+        return right._replace(eye_pos=np.where(np.isin(np.arange(4), rows)[:, None, None],
                                                right.eye_pos, np.nan))
 
-    # row 0 sees the goal from the start, row 1 from 0.5 s, row 2 only after the 1 s ramp
-    for t in range(90):
-        c.tick(seeing([0] if t < 30 else [0, 1] if t <= 60 else [0, 1, 2]),
-               np.tile(STANCE, (3, 1)))
-    assert list(c.mirrored) == [True, True, False]
+    # row 0 sees the goal from the start, row 1 from 0.1 s, row 2 only at 0.5 s, when
+    # the ramp has blended the legs too far in for a swap
+    out = [c.tick(seeing([0, 3] if t < 6 else [0, 1, 3] if t < 30 else [0, 1, 2, 3]),
+                  np.tile(STANCE, (4, 1))).copy() for t in range(90)]
+    assert list(c.mirrored) == [True, True, False, False]
+    # the late choice jolts row 1's legs by at most 0.03 rad (a choice at the ramp's end:
+    # half a radian); from then on it moves as row 0, whose side was chosen at once
+    steps = np.abs(np.diff(out, axis=0)).max(axis=2)
+    assert steps[5, 1] < 0.03
+    np.testing.assert_allclose(steps[7:, 1], steps[7:, 0], atol=0.01)
+    c.reset(STANCE)  # a new episode chooses again
+    c.tick(seeing([3]), np.tile(STANCE, (4, 1)))
+    assert not c.mirrored.any()

@@ -80,6 +80,21 @@ def test_resume_refuses_a_different_run_and_a_corrupt_checkpoint(tmp_path, capsy
     assert "already holds files" in capsys.readouterr().err
 
 
+def test_resume_accepts_a_config_written_before_a_brain_field_existed(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["evolve", *SMALL, "--generations", "1", "--out", str(out)]) == 0
+    full = tmp_path / "full.toml"
+    full.write_text((out / "config.toml").read_text())
+    old = [line for line in full.read_text().splitlines()
+           if not line.startswith("mirror_right_turns")]
+    assert len(old) < len(full.read_text().splitlines())
+    (out / "config.toml").write_text("\n".join(old) + "\n")  # as an older version wrote it
+    capsys.readouterr()
+    assert main(["evolve", "--config", str(full), "--generations", "2", "--out", str(out),
+                 "--resume"]) == 0, capsys.readouterr().err
+    assert len(history(out)) == 2
+
+
 @pytest.mark.parametrize("argv, needle", [
     (["--population", "2"], "--population must be between 4"),
     (["--steps", "0"], "--steps must be between 1"),

@@ -63,6 +63,9 @@ class RunConfig:
 
     def identity(self) -> dict:
         d = asdict(self)
+        # Every brain field, defaults filled in: a config.toml written before a field
+        # existed names the same brain as one that spells its default out.
+        d["brain"] = brain_to_dict(self.brain_config())
         return {k: d[k] for k in IDENTITY}
 
     def brain_config(self) -> BrainConfig:
