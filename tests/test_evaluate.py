@@ -45,6 +45,16 @@ def test_evaluate_reports_rows_and_an_interval(capsys, tmp_path):
     lo, hi = r["success_interval_95"]
     assert 0 <= lo <= r["success_rate"] <= hi <= 1
     assert r["rows"][1]["scenario"]["bearing_deg"] == 30.0
+    by_side = r["by_side"]
+    assert [by_side[s]["episodes"] for s in ("left", "ahead", "right")] == [1, 1, 0]
+    assert sum(v["successes"] for v in by_side.values()) == r["successes"]
+
+
+def test_the_goals_side_is_judged_from_the_starts_facing():
+    from trex.evaluating import goal_side
+
+    assert [goal_side(b) for b in (0, 5, -5, 6, -6, 350, 185, 170)] == [
+        "ahead", "ahead", "ahead", "left", "right", "right", "right", "left"]
 
 
 @pytest.mark.parametrize("text, needle", [

@@ -47,7 +47,30 @@ class EvaluationReport:
                 "success_rate": self.success_rate,
                 "success_interval_95": list(self.success_interval_95),
                 "median_arrival_s": self.median_arrival_s, "steps": self.steps,
-                "rows": self.rows}
+                "by_side": self.by_side(), "rows": self.rows}
+
+    def by_side(self) -> dict[str, dict[str, int]]:
+        """Episodes, successes and falls by where the goal lay from the start's facing:
+        `left`, `ahead` (within ±AHEAD_DEG) or `right`. A gait that steers one way better
+        than the other shows here first (docs/controller.md, "Mirrored turns")."""
+        out = {side: {"episodes": 0, "successes": 0, "fell": 0}
+               for side in ("left", "ahead", "right")}
+        for r in self.rows:
+            s = r["scenario"]
+            side = goal_side(float(s["bearing_deg"]) - float(s["start_heading_deg"]))
+            out[side]["episodes"] += 1
+            out[side]["successes"] += bool(r["success"])
+            out[side]["fell"] += bool(r["fell"])
+        return out
+
+
+AHEAD_DEG = 5.0
+
+
+def goal_side(relative_bearing_deg: float) -> str:
+    """`left`, `ahead` or `right`: a bearing from the facing, degrees, + to the left."""
+    b = (relative_bearing_deg + 180.0) % 360.0 - 180.0
+    return "ahead" if abs(b) <= AHEAD_DEG else "left" if b > 0 else "right"
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -46,4 +46,8 @@ def run(args: argparse.Namespace) -> int:
           f"ticks each): "
           f"{r.successes} succeeded, {100 * r.success_rate:.0f} % (95 % interval "
           f"{100 * lo:.0f}–{100 * hi:.0f} %); median arrival {arrival}")
+    sides = r.by_side()
+    print("by the goal's side at the start: " + ", ".join(
+        f"{side} {v['successes']} of {v['episodes']} ({v['fell']} fell)"
+        for side, v in sides.items() if v["episodes"]))
     return 0
