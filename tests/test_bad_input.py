@@ -319,6 +319,13 @@ def command_cases(folder: Path) -> dict[str, tuple[list[str], dict[str, st.Searc
                       "--id": INTS, "--baud": INTS, "--out": paths,
                       "--print-defaults": st.sampled_from(["", "xl430", "ax12"])}),
         "view": (["view"], {"--model": NAMES, "--model-file": paths}),
+        "genome": (["genome", str(TAIL)],
+                   {"--set": st.sampled_from(["", "=", "brain.", "brain.a=", "brain.a=x",
+                                              "brain.steer_gain=nan", "brain.dt=1e400",
+                                              "brain.ranges.u_left=[1]", "brain.x.y=1",
+                                              "brain.outputs=[\"u_left\"]",
+                                              "brain.steer_gain=2", "genes.0=1"]),
+                    "--out": paths}),
     }
 
 

@@ -32,7 +32,7 @@ from trex.evolution import (
     evolve,
     load_config,
 )
-from trex.genomes import GenomeFile, read_genome
+from trex.genomes import GenomeFile, describe_genome, edit_genome, read_genome
 from trex.identification import IdentifyReport, identify
 from trex.models import calibration_for_model, describe_model
 from trex.oscillator import CpgReport, cpg
@@ -60,7 +60,9 @@ __all__ = [
     "config_from_dict",
     "cpg",
     "deploy",
+    "describe_genome",
     "describe_model",
+    "edit_genome",
     "emulate",
     "evaluate",
     "evolve",

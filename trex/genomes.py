@@ -72,3 +72,46 @@ def read_genome(path: str | os.PathLike[str], model: str | None = None,
     except TrexError as e:
         raise GenomeError(f"{where}: metadata {e}") from None
     return GenomeFile(where, vec, meta, brain, meta.model, float(scale), steps)
+
+
+def describe_genome(path: str | os.PathLike[str]) -> dict:
+    """What a genome file holds beside its genes, as plain data (`trex genome`): the model,
+    scale and episode it was evolved for, its brain (every field, and the ones it sets
+    apart from the defaults) and the rest of its metadata."""
+    from controller.brain import brain_to_dict
+
+    g = read_genome(path)
+    brain = brain_to_dict(g.brain)
+    default = brain_to_dict(BrainConfig())
+    return {"path": g.path, "model": g.model, "scale": g.scale, "steps": g.steps,
+            "fitness": g.meta.fitness, "seed": g.meta.seed,
+            "joint_names": list(g.meta.joint_names), "brain": brain,
+            "brain_set": {k: v for k, v in brain.items() if v != default[k]},
+            "extra": {k: v for k, v in g.meta.extra.items() if k != "brain"}}
+
+
+def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
+                out: str | os.PathLike[str]) -> GenomeFile:
+    """A copy of genome `path` at `out` (written atomically) with the brain fields in
+    `brain` set — `{"mirror_right_turns": True}`, `{"ranges": {"rate_scale": [1, 2]}}` —
+    and its genes untouched; every field is checked as a genome file's brain is. The
+    change is recorded in the copy's metadata (`extra.edits`)."""
+    import copy
+
+    from controller.atomic import check_writable
+
+    g = read_genome(path)
+    check_writable(out, "out", (".npz",))
+    fields = copy.deepcopy(g.meta.extra.get("brain", {}))
+    for key, value in brain.items():
+        if isinstance(value, dict) and isinstance(fields.get(key), dict):
+            fields[key].update(value)
+        else:
+            fields[key] = value
+    brain_from_dict(fields, "brain")  # one line naming the field, before anything is written
+    extra = {**g.meta.extra, "brain": fields}
+    extra["edits"] = [*extra.get("edits", []), {"from": g.path, "brain": brain}]
+    meta = genome_io.GenomeMeta(g.meta.model, list(g.meta.joint_names),
+                                g.meta.layout_version, g.meta.fitness, g.meta.seed, extra)
+    genome_io.save(out, g.vector, meta)
+    return read_genome(out)

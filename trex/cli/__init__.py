@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from controller.errors import TrexError
 
 COMMANDS = ("model", "view", "cpg", "evolve", "replay", "emulate", "deploy", "calibrate",
-            "parity", "identify", "evaluate")
+            "parity", "identify", "evaluate", "genome")
 EXIT_USAGE = 2
 
 

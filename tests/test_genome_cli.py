@@ -1,0 +1,70 @@
+"""`trex genome`: show a genome file, and copy it with brain settings changed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import trex
+from trex.cli import main
+
+TAIL = "results/tail/best.npz"
+
+
+def test_it_shows_the_model_episode_and_the_brain_a_genome_sets(capsys):
+    assert main(["genome", TAIL]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"{TAIL}: model tail (scale 1), 3000-tick episodes")
+    assert "mirror_right_turns true" in lines[1] and "steer_gain -4.0" in lines[1]
+    assert main(["genome", "results/paper/tail/best.npz", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["model"] == "tail" and d["brain"]["steer_gain"] == 0.0
+    assert "steer_gain" not in d["brain_set"] and d["extra"]["generation"] >= 1
+
+
+def test_a_copy_changes_the_brain_and_nothing_else(tmp_path, capsys):
+    before = Path(TAIL).read_bytes()
+    out = tmp_path / "off.npz"
+    assert main(["genome", TAIL, "--set", "brain.mirror_right_turns=false", "--set",
+                 "brain.ranges.rate_scale=[0.5, 2.5]", "--set", "brain.steer_max=0.95",
+                 "--out", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["path"] == str(out)
+    assert Path(TAIL).read_bytes() == before
+    a, b = trex.read_genome(TAIL), trex.read_genome(out)
+    np.testing.assert_array_equal(a.vector, b.vector)
+    assert (b.brain.mirror_right_turns, b.brain.steer_max) == (False, 0.95)
+    assert b.brain.ranges == {"rate_scale": (0.5, 2.5)} and b.brain.steer_gain == -4.0
+    assert b.meta.extra["edits"] == [{"from": TAIL, "brain": {
+        "mirror_right_turns": False, "ranges": {"rate_scale": [0.5, 2.5]},
+        "steer_max": 0.95}}]
+    assert (b.meta.fitness, b.steps, b.model) == (a.meta.fitness, a.steps, a.model)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--set", "brain.spin=1"], "unknown field 'spin'"),
+    (["--set", "steer_gain=1"], "write brain.FIELD=VALUE"),
+    (["--set", "brain.steer_gain=abc"], "'abc' is not a TOML value"),
+    (["--set", "brain.steer_gain=100"], "brain.steer_gain must be in [-10, 10]"),
+    (["--set", "brain.mirror_right_turns=1"], "must be true or false"),
+    (["--set", "brain.ranges.rate_scale=[2, 1]"], "low < high"),
+    (["--set", "brain.ranges.spin=[0, 1]"], "unknown CPG parameter 'spin'"),
+])
+def test_a_bad_setting_is_one_line_and_writes_nothing(tmp_path, capsys, argv, needle):
+    out = tmp_path / "x.npz"
+    assert main(["genome", TAIL, *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_set_needs_out_and_out_needs_set(tmp_path, capsys):
+    assert main(["genome", TAIL, "--set", "brain.steer_gain=1"]) == 2
+    assert "--set needs --out" in capsys.readouterr().err
+    assert main(["genome", TAIL, "--out", str(tmp_path / "x.npz")]) == 2
+    assert "give --set" in capsys.readouterr().err
+    assert main(["genome", TAIL, "--set", "brain.steer_gain=1", "--out",
+                 str(tmp_path / "x.txt")]) == 2
+    assert "must end in .npz" in capsys.readouterr().err

@@ -1,0 +1,74 @@
+"""`trex genome`: what a genome file holds, and a copy with brain settings changed."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from controller.errors import ConfigError
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+FLAGS = {"out": "--out"}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("genome", help="show a genome file's model, episode and brain, or "
+                                      "copy it with brain settings changed")
+    p.add_argument("genome", help="a genome file (.npz)")
+    p.add_argument("--set", action="append", default=[], metavar="brain.FIELD=VALUE",
+                   help="a brain setting for the copy, VALUE in TOML (-4.0, true, [1, 2]); "
+                        "brain.ranges.NAME=[LOW, HIGH] for one range; repeatable")
+    p.add_argument("--out", metavar="NEW.npz", help="where the copy goes (needed with --set)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run=run)
+
+
+def parse_setting(text: str) -> dict[str, object]:
+    """'brain.steer_gain=-4' -> {'steer_gain': -4}; 'brain.ranges.u_left=[0.2, 1]' ->
+    {'ranges': {'u_left': [0.2, 1]}}."""
+    key, eq, value = text.partition("=")
+    parts = key.strip().split(".")
+    if not eq or parts[0] != "brain" or len(parts) not in (2, 3) or not all(parts) or (
+            len(parts) == 3 and parts[1] != "ranges"):
+        raise ConfigError(f"--set {text!r}: write brain.FIELD=VALUE or "
+                          f"brain.ranges.NAME=[LOW, HIGH] (only the brain can be set; the "
+                          f"genes are evolution's)")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise ConfigError(f"--set {text!r}: {value.strip()!r} is not a TOML value (a number, "
+                          f"true or false, or [low, high])") from None
+    return {parts[1]: parsed} if len(parts) == 2 else {"ranges": {parts[2]: parsed}}
+
+
+def run(args: argparse.Namespace) -> int:
+    from trex.genomes import describe_genome, edit_genome
+
+    if args.set and args.out is None:
+        raise ConfigError("--set needs --out NEW.npz: the copy goes there, and the genome "
+                          "file itself is left as it is")
+    if args.out is not None and not args.set:
+        raise ConfigError("--out is where --set's copy goes; give --set brain.FIELD=VALUE")
+    path = args.genome
+    if args.set:
+        changes: dict[str, object] = {}
+        for text in args.set:
+            for k, v in parse_setting(text).items():
+                before = changes.get(k)
+                changes[k] = {**before, **v} if isinstance(before, dict) and isinstance(
+                    v, dict) else v
+        path = edit_genome(args.genome, changes, args.out).path
+    d = describe_genome(path)
+    if args.json:
+        print(json.dumps(d))
+        return 0
+    fitness = "—" if d["fitness"] is None else f"{d['fitness']:.1f}"
+    print(f"{d['path']}: model {d['model']} (scale {d['scale']:g}), {d['steps']}-tick "
+          f"episodes, fitness {fitness}, seed {d['seed']}")
+    brain = ", ".join(f"{k} {json.dumps(v)}" for k, v in d["brain_set"].items())
+    print(f"brain: {brain or 'the defaults (the paper brain)'}")
+    return 0
