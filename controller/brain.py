@@ -61,6 +61,22 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "steer_max": (0, 2.0)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m")
 FLAGS = ("mirror_right_turns",)
+RANGE_LIMIT = 100.0  # |low|, |high| of any CPG parameter's range (ranges are closed too)
+
+
+def _finite(v: float) -> bool:
+    """math.isfinite, and False for a whole number too large for a float (TOML and JSON
+    allow them; math.isfinite would raise OverflowError)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
+def _short(v: object) -> str:
+    """A value for a message: a 400-digit number is cut, so the message stays one line."""
+    text = repr(v)
+    return text if len(text) <= 40 else f"{text[:20]}…({len(text)} characters)"
 
 
 @dataclass(frozen=True)
@@ -108,8 +124,8 @@ class BrainConfig:
                 if not isinstance(v, bool):
                     raise ConfigError(f"brain.{f.name} must be true or false, got {v!r}")
                 continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ConfigError(f"brain.{f.name} must be a finite number, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
+                raise ConfigError(f"brain.{f.name} must be a finite number, got {_short(v)}")
         for name, (lo, hi) in BOUNDS.items():
             v = getattr(self, name)
             above = name in POSITIVE
@@ -118,9 +134,10 @@ class BrainConfig:
                 raise ConfigError(f"brain.{name} must be {rule}, got {v}")
         for name, r in self.ranges.items():
             lo, hi = r
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ConfigError(f"brain.ranges.{name} must be two finite numbers, low < "
-                                  f"high, got {list(r)}")
+            if not (_finite(lo) and _finite(hi) and -RANGE_LIMIT <= lo < hi <= RANGE_LIMIT):
+                raise ConfigError(f"brain.ranges.{name} must be two numbers in "
+                                  f"[{-RANGE_LIMIT:g}, {RANGE_LIMIT:g}], low < high, got "
+                                  f"{[_short(x) for x in r]}")
         if len(self.outputs) != 4 or len(set(self.outputs)) != 4:
             raise ConfigError(f"outputs must name 4 distinct parameters, got {self.outputs}")
         for name in (*self.outputs, *self.ranges):
@@ -174,7 +191,11 @@ def brain_from_dict(d: object, where: str = "brain") -> BrainConfig:
         if not (isinstance(v, list | tuple) and len(v) == 2 and all(
                 isinstance(x, int | float) and not isinstance(x, bool) for x in v)):
             raise ConfigError(f"{where}.ranges.{k} must be [low, high], got {v!r}")
-        parsed[str(k)] = (float(v[0]), float(v[1]))
+        try:
+            parsed[str(k)] = (float(v[0]), float(v[1]))
+        except OverflowError:  # a whole number too large for a float
+            raise ConfigError(f"{where}.ranges.{k} must be two finite numbers, got "
+                              f"{[_short(x) for x in v]}") from None
     d["ranges"] = parsed
     try:
         return BrainConfig(**d)

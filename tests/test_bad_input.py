@@ -324,7 +324,8 @@ def command_cases(folder: Path) -> dict[str, tuple[list[str], dict[str, st.Searc
                                               "brain.steer_gain=nan", "brain.dt=1e400",
                                               "brain.ranges.u_left=[1]", "brain.x.y=1",
                                               "brain.outputs=[\"u_left\"]",
-                                              "brain.steer_gain=2", "genes.0=1"]),
+                                              "brain.steer_gain=2", "genes.0=1",
+                                              "brain.steer_gain=" + "9" * 400]),
                     "--out": paths}),
     }
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import trex
+from controller import genome as genome_io
 from trex.cli import main
 
 TAIL = "results/tail/best.npz"
@@ -39,18 +40,36 @@ def test_a_copy_changes_the_brain_and_nothing_else(tmp_path, capsys):
     assert b.brain.ranges == {"rate_scale": (0.5, 2.5)} and b.brain.steer_gain == -4.0
     assert b.meta.extra["edits"] == [{"from": TAIL, "brain": {
         "mirror_right_turns": False, "ranges": {"rate_scale": [0.5, 2.5]},
-        "steer_max": 0.95}}]
-    assert (b.meta.fitness, b.steps, b.model) == (a.meta.fitness, a.steps, a.model)
+        "steer_max": 0.95}, "fitness_before": a.meta.fitness}]
+    # the score was earned with the old brain: the copy does not claim it
+    assert b.meta.fitness is None and (b.steps, b.model) == (a.steps, a.model)
+    again = tmp_path / "again.npz"
+    assert main(["genome", str(out), "--set", "brain.ranges.u_left=[0.3, 1.2]", "--out",
+                 str(again)]) == 0
+    c = trex.read_genome(again)
+    assert c.brain.ranges == {"rate_scale": (0.5, 2.5), "u_left": (0.3, 1.2)}  # one more
+    assert len(c.meta.extra["edits"]) == 2
+
+
+def test_a_no_op_edit_replays_bit_for_bit(tmp_path):
+    out = tmp_path / "same.npz"
+    assert main(["genome", TAIL, "--set", "brain.steer_gain=-4", "--out", str(out)]) == 0
+    steps = 120
+    assert trex.replay(out, steps=steps).fitness == trex.replay(TAIL, steps=steps).fitness
 
 
 @pytest.mark.parametrize("argv, needle", [
     (["--set", "brain.spin=1"], "unknown field 'spin'"),
     (["--set", "steer_gain=1"], "write brain.FIELD=VALUE"),
-    (["--set", "brain.steer_gain=abc"], "'abc' is not a TOML value"),
+    (["--set", "brain.steer_gain=abc"], "'abc' is not one TOML value"),
     (["--set", "brain.steer_gain=100"], "brain.steer_gain must be in [-10, 10]"),
     (["--set", "brain.mirror_right_turns=1"], "must be true or false"),
     (["--set", "brain.ranges.rate_scale=[2, 1]"], "low < high"),
     (["--set", "brain.ranges.spin=[0, 1]"], "unknown CPG parameter 'spin'"),
+    (["--set", "brain.ranges.output_gain=[0.5, 1e300]"], "two numbers in [-100, 100]"),
+    (["--set", "brain.steer_gain=" + "9" * 400], "must be a finite number"),
+    (["--set", "brain.ranges.u_left=[0.3, " + "9" * 400 + "]"], "two finite numbers"),
+    (["--set", "brain.steer_gain=1\nt_r = 2"], "is not one TOML value"),
 ])
 def test_a_bad_setting_is_one_line_and_writes_nothing(tmp_path, capsys, argv, needle):
     out = tmp_path / "x.npz"
@@ -58,6 +77,21 @@ def test_a_bad_setting_is_one_line_and_writes_nothing(tmp_path, capsys, argv, ne
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1, err
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_the_copy_never_overwrites_its_genome_nor_trusts_odd_metadata(tmp_path, capsys):
+    own = tmp_path / "own.npz"
+    own.write_bytes(Path(TAIL).read_bytes())
+    assert main(["genome", str(own), "--set", "brain.steer_gain=1", "--out", str(own)]) == 2
+    assert "is the genome itself" in capsys.readouterr().err
+    assert own.read_bytes() == Path(TAIL).read_bytes()
+    g = trex.read_genome(own)
+    g.meta.extra["edits"] = 3
+    odd = tmp_path / "odd.npz"
+    genome_io.save(odd, g.vector, g.meta)
+    assert main(["genome", str(odd), "--set", "brain.steer_gain=1", "--out",
+                 str(tmp_path / "x.npz")]) == 2
+    assert "extra.edits must be a list" in capsys.readouterr().err
 
 
 def test_set_needs_out_and_out_needs_set(tmp_path, capsys):

@@ -93,15 +93,24 @@ def describe_genome(path: str | os.PathLike[str]) -> dict:
 def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
                 out: str | os.PathLike[str]) -> GenomeFile:
     """A copy of genome `path` at `out` (written atomically) with the brain fields in
-    `brain` set — `{"mirror_right_turns": True}`, `{"ranges": {"rate_scale": [1, 2]}}` —
-    and its genes untouched; every field is checked as a genome file's brain is. The
-    change is recorded in the copy's metadata (`extra.edits`)."""
+    `brain` set — `{"mirror_right_turns": True}`, `{"ranges": {"rate_scale": [1, 2]}}` (a
+    table merges into the brain's: this sets one range and keeps the others) — and its
+    genes untouched; every field is checked as a genome file's brain is. The change is
+    recorded in the copy's metadata (`extra.edits`, with the evolution's score, which the
+    copy no longer claims: its `fitness` is null)."""
     import copy
 
     from controller.atomic import check_writable
 
     g = read_genome(path)
     check_writable(out, "out", (".npz",))
+    if os.path.exists(out) and os.path.samefile(out, path):
+        raise GenomeError(f"out {out}: is the genome itself; write the copy to a new file "
+                          f"(the original keeps the brain its score was earned with)")
+    edits = g.meta.extra.get("edits", [])
+    if not isinstance(edits, list):
+        raise GenomeError(f"{g.path}: metadata extra.edits must be a list of edits, got "
+                          f"{type(edits).__name__}")
     fields = copy.deepcopy(g.meta.extra.get("brain", {}))
     for key, value in brain.items():
         if isinstance(value, dict) and isinstance(fields.get(key), dict):
@@ -109,9 +118,10 @@ def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
         else:
             fields[key] = value
     brain_from_dict(fields, "brain")  # one line naming the field, before anything is written
-    extra = {**g.meta.extra, "brain": fields}
-    extra["edits"] = [*extra.get("edits", []), {"from": g.path, "brain": brain}]
+    # The score was earned with the old brain: it moves into the edit's record.
+    extra = {**g.meta.extra, "brain": fields, "edits": [
+        *edits, {"from": g.path, "brain": brain, "fitness_before": g.meta.fitness}]}
     meta = genome_io.GenomeMeta(g.meta.model, list(g.meta.joint_names),
-                                g.meta.layout_version, g.meta.fitness, g.meta.seed, extra)
+                                g.meta.layout_version, None, g.meta.seed, extra)
     genome_io.save(out, g.vector, meta)
     return read_genome(out)

@@ -22,7 +22,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", default=[], metavar="brain.FIELD=VALUE",
                    help="a brain setting for the copy, VALUE in TOML (-4.0, true, [1, 2]); "
                         "brain.ranges.NAME=[LOW, HIGH] for one range; repeatable")
-    p.add_argument("--out", metavar="NEW.npz", help="where the copy goes (needed with --set)")
+    p.add_argument("--out", metavar="NEW.npz",
+                   help="where the copy goes (needed with --set; never the genome itself)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run)
 
@@ -38,10 +39,13 @@ def parse_setting(text: str) -> dict[str, object]:
                           f"brain.ranges.NAME=[LOW, HIGH] (only the brain can be set; the "
                           f"genes are evolution's)")
     try:
-        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+        table = tomllib.loads(f"v = {value.strip()}")
     except tomllib.TOMLDecodeError:
-        raise ConfigError(f"--set {text!r}: {value.strip()!r} is not a TOML value (a number, "
-                          f"true or false, or [low, high])") from None
+        table = {}
+    if set(table) != {"v"}:  # not a value, or a value with more TOML after it
+        raise ConfigError(f"--set {text!r}: {value.strip()!r} is not one TOML value (a "
+                          f"number, true or false, or [low, high])")
+    parsed = table["v"]
     return {parts[1]: parsed} if len(parts) == 2 else {"ranges": {parts[2]: parsed}}
 
 
@@ -66,9 +70,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(d))
         return 0
-    fitness = "—" if d["fitness"] is None else f"{d['fitness']:.1f}"
+    score = "none recorded" if d["fitness"] is None else f"{d['fitness']:.1f}"
     print(f"{d['path']}: model {d['model']} (scale {d['scale']:g}), {d['steps']}-tick "
-          f"episodes, fitness {fitness}, seed {d['seed']}")
+          f"episodes, seed {d['seed']}, evolution's selection score {score}")
     brain = ", ".join(f"{k} {json.dumps(v)}" for k, v in d["brain_set"].items())
     print(f"brain: {brain or 'the defaults (the paper brain)'}")
     return 0
