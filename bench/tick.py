@@ -27,12 +27,18 @@ from controller.interfaces import BodyState, JointLimits
 JOINTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle")
 
 
-def tick_us(population: int, ticks: int = 4000, repeats: int = 7) -> float:
+# The committed tail gait's brain: steering, arrival and mirrored-turn reflexes on.
+REFLEXES = BrainConfig(steer_gain=-4.0, steer_max=1.3, stop_radius_m=1.0,
+                       mirror_right_turns=True)
+
+
+def tick_us(population: int, ticks: int = 4000, repeats: int = 7,
+            brain: BrainConfig | None = None) -> float:
     rng = np.random.default_rng(0)
     limits = JointLimits(np.array([-1.2, -0.2, -1.4] * 2), np.array([1.0, 2.0, 1.0] * 2))
     stance = np.array([-0.35, 0.7, -0.35] * 2)
     genomes = rng.uniform(-4, 4, (population, N_GENES))
-    c = Controller(genomes, BrainConfig(), JOINTS, limits, stance)
+    c = Controller(genomes, brain or BrainConfig(), JOINTS, limits, stance)
     lead = (population,) if population > 1 else ()
     d = rng.normal(size=(*lead, 2, 3))
     body = BodyState(
@@ -51,9 +57,14 @@ def tick_us(population: int, ticks: int = 4000, repeats: int = 7) -> float:
 
 
 def main() -> None:
-    result = {"tick_us_population_200": tick_us(200), "tick_us_single": tick_us(1)}
+    result = {"tick_us_population_200": tick_us(200), "tick_us_single": tick_us(1),
+              "reflexes_tick_us_population_200": tick_us(200, brain=REFLEXES),
+              "reflexes_tick_us_single": tick_us(1, brain=REFLEXES)}
     print(f"one tick, population 200: {result['tick_us_population_200']:.1f} µs (target ≤ 100)")
     print(f"one tick, single:         {result['tick_us_single']:.1f} µs (target ≤ 30)")
+    print(f"with the committed tail's reflexes (steering, arrival, mirror; about half the "
+          f"rows mirrored): {result['reflexes_tick_us_population_200']:.1f} µs for 200, "
+          f"{result['reflexes_tick_us_single']:.1f} µs for one")
     print(json.dumps(result))
 
 

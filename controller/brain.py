@@ -312,6 +312,8 @@ class Controller:
         self.mirrored = np.zeros(self.population, dtype=bool)  # decided at the first sight
         self._sided = np.zeros(self.population, dtype=bool)
         self._sides_fixed = False
+        self._mirror_column = self.mirrored[:, None]
+        self._any_mirrored = False
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -362,6 +364,8 @@ class Controller:
         self.mirrored[new] = self.steering_bearing(geometry)[new] < 0.0
         self._sided |= seen
         self._sides_fixed = bool(self._sided.all())
+        self._mirror_column = self.mirrored[:, None]
+        self._any_mirrored = bool(self.mirrored.any())
 
     def _mirror_in(self, geometry: EyeGeometry, hips: np.ndarray) -> tuple[EyeGeometry,
                                                                              np.ndarray]:
@@ -370,26 +374,25 @@ class Controller:
         are the only joints the controller reads)."""
         if not self._sides_fixed:
             self._choose_sides(geometry)
-        m = self.mirrored
-        if not m.any():
+        if not self._any_mirrored:
             return geometry, hips
-        d = np.reshape(geometry.distance, (self.population, 2)).copy()
-        a = np.reshape(geometry.angle, (self.population, 2)).copy()
-        d[m] = d[m, ::-1]
-        a[m] = -a[m, ::-1]
+        # np.where over all rows: cheaper than boolean indexing at population sizes
+        m = self._mirror_column
+        d = np.reshape(geometry.distance, (self.population, 2))
+        a = np.reshape(geometry.angle, (self.population, 2))
         centre = self.stance[self._hips]
-        hips[m] = hips[m, ::-1] - centre[::-1] + centre
-        return EyeGeometry(d, a), hips
+        return (EyeGeometry(np.where(m, d[:, ::-1], d), np.where(m, -a[:, ::-1], a)),
+                np.where(m, hips[:, ::-1] - centre[::-1] + centre, hips))
 
     def _mirror_out(self, targets: np.ndarray) -> np.ndarray:
         """The mirrored individuals' targets back in the body's own left and right."""
-        m = self.mirrored
-        if m.any():
-            targets[m] = (targets[m] - self.stance)[:, self._swap_sides] + self.stance
-            p = self.parameters.copy()
-            p[m, :4] = p[m][:, _SIDES_SWAPPED]
-            self.parameters = p
-        return targets
+        if not self._any_mirrored:
+            return targets
+        m = self._mirror_column
+        p = self.parameters
+        self.parameters = np.concatenate([np.where(m, p[:, _SIDES_SWAPPED], p[:, :4]),
+                                          p[:, 4:]], axis=1)
+        return np.where(m, (targets - self.stance)[:, self._swap_sides] + self.stance, targets)
 
     def _steer(self, targets: np.ndarray, geometry: EyeGeometry, y: np.ndarray) -> np.ndarray:
         """Each hip's oscillating part × (1 ∓ s), left/right; the ankle takes the change
