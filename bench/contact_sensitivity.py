@@ -33,16 +33,18 @@ SETTINGS: list[tuple[str, dict]] = [
 def figures(genome: str, changes: dict) -> str:
     from sim.builder import build_spec
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.objective import half_step
     from sim.replay import report
     from sim.variants import morphology
     from trex.genomes import read_genome
 
     g = read_genome(genome)
-    m = morphology(g.model)
     changes = dict(changes)
-    if changes.pop("half", False):
-        changes["physics_substeps"] = 2 * m.physics_substeps
-    built = build_spec(m.with_changes(**changes), scale=g.scale, name=g.model)
+    half = changes.pop("half", False)
+    built = build_spec(morphology(g.model).with_changes(**changes), scale=g.scale,
+                       name=g.model)
+    if half:
+        built = half_step(built)
     with PopulationEvaluator(built, g.brain, EpisodeSpec(steps=g.steps)) as ev:
         r = ev.evaluate(g.vector[None])
     rep = report(r, g.steps, 0)

@@ -312,7 +312,6 @@ class Controller:
         self.mirrored = np.zeros(self.population, dtype=bool)  # decided at the first sight
         self._sided = np.zeros(self.population, dtype=bool)
         self._sides_fixed = False
-        self._mirror_column = self.mirrored[:, None]
         self._any_mirrored = False
 
     def parameter(self, name: str) -> np.ndarray:
@@ -364,7 +363,6 @@ class Controller:
         self.mirrored[new] = self.steering_bearing(geometry)[new] < 0.0
         self._sided |= seen
         self._sides_fixed = bool(self._sided.all())
-        self._mirror_column = self.mirrored[:, None]
         self._any_mirrored = bool(self.mirrored.any())
 
     def _mirror_in(self, geometry: EyeGeometry, hips: np.ndarray) -> tuple[EyeGeometry,
@@ -377,7 +375,7 @@ class Controller:
         if not self._any_mirrored:
             return geometry, hips
         # np.where over all rows: cheaper than boolean indexing at population sizes
-        m = self._mirror_column
+        m = self.mirrored[:, None]
         d = np.reshape(geometry.distance, (self.population, 2))
         a = np.reshape(geometry.angle, (self.population, 2))
         centre = self.stance[self._hips]
@@ -388,7 +386,7 @@ class Controller:
         """The mirrored individuals' targets back in the body's own left and right."""
         if not self._any_mirrored:
             return targets
-        m = self._mirror_column
+        m = self.mirrored[:, None]
         p = self.parameters
         self.parameters = np.concatenate([np.where(m, p[:, _SIDES_SWAPPED], p[:, :4]),
                                           p[:, 4:]], axis=1)
@@ -418,7 +416,7 @@ class Controller:
         body_geometry = geometry  # arrival is judged by the nearer eye: side-free
         hips = q[:, self._hips]
         if self.config.mirror_right_turns:
-            geometry, hips = self._mirror_in(geometry, np.array(hips, dtype=float))
+            geometry, hips = self._mirror_in(geometry, hips)
         x = raw_inputs(geometry, hips, out=self.ann.inputs[:, :N_INPUTS])
         # Everything below is neuron-major, (rows, width): contiguous rows (see cpg.py).
         P, f = self.population, self._features

@@ -90,6 +90,17 @@ def describe_genome(path: str | os.PathLike[str]) -> dict:
             "extra": {k: v for k, v in g.meta.extra.items() if k != "brain"}}
 
 
+def merge_brain_fields(base: dict, changes: dict) -> dict:
+    """`base` with `changes` set, as a new dict; a table (`ranges`) merges into base's, so
+    one range can be set and the others kept."""
+    out = dict(base)
+    for key, value in changes.items():
+        before = out.get(key)
+        out[key] = {**before, **value} if isinstance(before, dict) and isinstance(
+            value, dict) else value
+    return out
+
+
 def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
                 out: str | os.PathLike[str]) -> GenomeFile:
     """A copy of genome `path` at `out` (written atomically) with the brain fields in
@@ -98,8 +109,6 @@ def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
     genes untouched; every field is checked as a genome file's brain is. The change is
     recorded in the copy's metadata (`extra.edits`, with the evolution's score, which the
     copy no longer claims: its `fitness` is null)."""
-    import copy
-
     from controller.atomic import check_writable
 
     g = read_genome(path)
@@ -111,12 +120,7 @@ def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
     if not isinstance(edits, list):
         raise GenomeError(f"{g.path}: metadata extra.edits must be a list of edits, got "
                           f"{type(edits).__name__}")
-    fields = copy.deepcopy(g.meta.extra.get("brain", {}))
-    for key, value in brain.items():
-        if isinstance(value, dict) and isinstance(fields.get(key), dict):
-            fields[key].update(value)
-        else:
-            fields[key] = value
+    fields = merge_brain_fields(g.meta.extra.get("brain", {}), brain)
     brain_from_dict(fields, "brain")  # one line naming the field, before anything is written
     # The score was earned with the old brain: it moves into the edit's record.
     extra = {**g.meta.extra, "brain": fields, "edits": [

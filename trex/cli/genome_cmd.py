@@ -50,7 +50,7 @@ def parse_setting(text: str) -> dict[str, object]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trex.genomes import describe_genome, edit_genome
+    from trex.genomes import describe_genome, edit_genome, merge_brain_fields
 
     if args.set and args.out is None:
         raise ConfigError("--set needs --out NEW.npz: the copy goes there, and the genome "
@@ -59,12 +59,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--out is where --set's copy goes; give --set brain.FIELD=VALUE")
     path = args.genome
     if args.set:
-        changes: dict[str, object] = {}
+        changes: dict = {}
         for text in args.set:
-            for k, v in parse_setting(text).items():
-                before = changes.get(k)
-                changes[k] = {**before, **v} if isinstance(before, dict) and isinstance(
-                    v, dict) else v
+            changes = merge_brain_fields(changes, parse_setting(text))
         path = edit_genome(args.genome, changes, args.out).path
     d = describe_genome(path)
     if args.json:
