@@ -58,8 +58,9 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
-    "steer_max": (0, 2.0)}
-POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m")
+    "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10)}
+POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m",
+            "knee_lead_s")
 FLAGS = ("mirror_right_turns",)
 RANGE_LIMIT = 100.0  # |low|, |high| of any CPG parameter's range (ranges are closed too)
 
@@ -114,6 +115,13 @@ class BrainConfig:
     # and right swapped in all it senses and drives, so that every right turn is the
     # gait's own left turn. False: one side for all, as for every genome before it.
     mirror_right_turns: bool = False
+    # The knee's timing (docs/controller.md, "Knee timing"): the knee's fold is
+    # (1 − knee_lead)·y_flex + knee_lead·max(0, protraction), protraction the hip swing's
+    # forward rate × knee_lead_s / rate_scale (≈ 1/ω, so it has the swing's own size). A
+    # knee that folds while the hip protracts is straight again when the leg is forward,
+    # so the foot lands as the hip turns back instead of mid-swing. 0 = the paper's map.
+    knee_lead: float = 0.0
+    knee_lead_s: float = 0.24  # 1/(2π · 0.66 Hz), the free oscillator at rate_scale 1
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -248,6 +256,7 @@ class Controller:
         # (left, right) hip and ankle columns, for the steering reflex's per-leg swing
         self._steer_hips = [lh, rh]
         self._steer_ankles = [roles["left_ankle"], roles["right_ankle"]]
+        self._lead_knee_cols = [roles["left_knee"], roles["right_knee"]]
         # Joint order with left and right swapped: the mirror's permutation.
         self._swap_sides = [roles[f"{'right' if n.startswith('left') else 'left'}"
                                   f"{n[n.index('_'):]}"] for n in self.joint_names]
@@ -285,6 +294,7 @@ class Controller:
         gain = 1.0 if self._per_row_gain else self.config.value("output_gain")
         gh, gk = self.config.hip_gain * gain, self.config.knee_gain * gain
         self._hip_swing_gain = gh  # y × this is a hip's swing (y carries a per-row gain)
+        self._knee_fold_gain = gk
         T = np.zeros((4 + len(_COLUMNS) + 1, 6))
         T[-1] = self.stance
         offset = 4 + _OFFSET
@@ -313,6 +323,7 @@ class Controller:
         self._sided = np.zeros(self.population, dtype=bool)
         self._sides_fixed = False
         self._any_mirrored = False
+        self._last_swing: np.ndarray | None = None  # (P, 2), for the knee's lead
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -402,6 +413,21 @@ class Controller:
         targets[:, self._steer_ankles] -= change
         return targets
 
+    def _lead_knees(self, targets: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The knee folds on the hip's protraction rate (knee_lead, docs/controller.md,
+        "Knee timing"); the ankle takes the change back, so the foot stays parallel to the
+        torso as in the plain target map."""
+        swing = (y[0::2] - y[1::2]).T  # (P, 2): left, right, in units of y
+        last = swing if self._last_swing is None else self._last_swing
+        self._last_swing = swing.copy()
+        tau = self.config.knee_lead_s / self.parameters[:, _RATE:_RATE + 1]
+        protraction = np.maximum(0.0, (last - swing) * (tau / self.config.dt))
+        flex = y[1::2].T
+        change = (self.config.knee_lead * self._knee_fold_gain) * (protraction - flex)
+        targets[:, self._lead_knee_cols] += change
+        targets[:, self._steer_ankles] -= change
+        return targets
+
     def tick(self, body: BodyState, joint_positions: np.ndarray,
              geometry: EyeGeometry | None = None) -> np.ndarray:
         """One 1/60 s control tick: body state and joint angles in, joint targets out.
@@ -440,6 +466,8 @@ class Controller:
         if self._per_row_gain:
             y *= pt[_GAIN]
         targets = (self._targets_of_t @ f)[:, :P].T
+        if self.config.knee_lead:
+            targets = self._lead_knees(targets, y[:, :P])
         if self.config.steer_gain:
             targets = self._steer(targets, geometry, y[:, :P])
         if self.config.mirror_right_turns:

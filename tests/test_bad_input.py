@@ -87,7 +87,7 @@ GENOME_FIELDS = ["model", "joint_names", "layout_version", "fitness", "seed", "e
                  "extra.scale", "extra.steps", "extra.brain", "extra.brain.t_r",
                  "extra.brain.t_a", "extra.brain.a", "extra.brain.dt", "extra.brain.hip_gain",
                  "extra.brain.outputs", "extra.brain.ranges", "extra.brain.unknown",
-                 "extra.brain.ramp_s", "extra.brain.temperature"]
+                 "extra.brain.ramp_s", "extra.brain.temperature", "extra.brain.knee_lead"]
 
 
 def set_path(d: dict, dotted: str, value: object) -> None:

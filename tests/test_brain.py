@@ -276,6 +276,33 @@ def test_the_steering_reflex_skews_each_hips_swing_by_the_goals_bearing(outputs)
         BrainConfig(steer_max=2.5)
 
 
+def test_the_knee_lead_folds_the_knee_while_the_hip_protracts_and_only_then():
+    g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
+    ahead = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    off = _controller(g)
+    zero = _controller(g, BrainConfig(knee_lead=0.0, knee_lead_s=1.0))
+    on = _controller(g, BrainConfig(knee_lead=1.0))
+    for _ in range(120):  # knee_lead 0 is the paper's map, bit for bit
+        np.testing.assert_array_equal(zero.tick(ahead, STANCE), off.tick(ahead, STANCE))
+    a = np.array([on.tick(ahead, STANCE)[0] for _ in range(600)])[-300:]
+    plain = _controller(g)
+    b = np.array([plain.tick(ahead, STANCE)[0] for _ in range(600)])[-300:]
+    hips, knees = a[:, [0, 3]], a[:, [1, 4]] - STANCE[[1, 4]]
+    np.testing.assert_array_equal(hips, b[:, [0, 3]])  # the hips are untouched
+    rate = np.diff(hips, axis=0)  # + retracts (the foot goes back), − protracts
+    fold = knees[1:]
+    assert np.all(np.abs(fold[rate > 1e-4]) < 1e-9)  # straight (stance) while retracting
+    assert np.all(fold[rate < -1e-3] > 0.0)  # folded while protracting
+    assert fold.max() > 0.1  # a fold that lifts the foot, not a rounding error
+    # the ankle takes the knee's change back: hip + knee + ankle as in the plain map
+    # (unless the clamp stops the knee at its limit)
+    free = (a[:, [1, 4]] < np.asarray(LIMITS.upper)[[1, 4]]).all(axis=1)
+    np.testing.assert_allclose(a[free].reshape(-1, 2, 3).sum(axis=2),
+                               b[free].reshape(-1, 2, 3).sum(axis=2), atol=1e-9)
+    with pytest.raises(ConfigError, match="knee_lead"):
+        BrainConfig(knee_lead=1.5)
+
+
 def _mirror_world(body, q):
     """The same world seen in a mirror across the body's sagittal plane (y → −y)."""
     flip = np.array([1.0, -1.0, 1.0])
