@@ -4,8 +4,10 @@
 
 "first": results/first/<model>/best.npz on the physics it was evolved under
 (sim/morphology.py FIRST_PHYSICS, E bit-identical to its run); "now": results/paper/<model>/
-best.npz on today's physics. Both are judged by the contact fall rule and the evaluator's
-gait figures; "half step" replays each on its own physics at half the timestep.
+best.npz on today's physics; "knee lead": results/knee-lead/<model>/best.npz, where it
+exists (brain.knee_lead, docs/controller.md "Knee timing"). All are judged by the contact
+fall rule and the evaluator's gait figures; "half step" replays each on its own physics at
+half the timestep.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ ROWS = (("E (eq. 5)", "fitness", "{:.0f}"),
         ("peak ground force (body weights)", "peak", "{:.2f}"),
         ("cadence (steps/s)", "cadence", "{:.2f}"),
         ("duty factor left / right", "duty", "{}"),
+        ("duty factor while walking, lower foot", "duty_walking", "{:.2f}"),
+        ("on neither foot while walking (%)", "feet_off", "{:.1f}"),
         ("final pitch (°)", "pitch", "{:+.1f}"),
         ("physics cost, wall ms per simulated s (one body)", "cost_ms", "{:.1f}"))
 
@@ -68,6 +72,10 @@ def judge(path: str, model: str, changes: dict) -> dict:
             "slip": gait["foot_slip_per_distance"] or math.nan,
             "peak": gait["peak_ground_force_bw"], "cadence": gait["cadence_steps_s"] or 0.0,
             "duty": " / ".join(f"{v:.2f}" for v in gait["duty_factor"].values()),
+            "duty_walking": min((v for v in gait["duty_factor_walking"].values()
+                                 if v is not None), default=math.nan),
+            "feet_off": 100 * (gait["feet_off_fraction"] if gait["feet_off_fraction"]
+                               is not None else math.nan),
             "pitch": float(np.degrees(r.final_pitch_rad[0])),
             "cost_ms": 1e3 * wall / (g.steps / 60.0)})
     return out
@@ -86,6 +94,9 @@ def main() -> None:
             table[f"{model} first"] = judge(first, model, FIRST_PHYSICS)
         if os.path.exists(now):
             table[f"{model} now"] = judge(now, model, {})
+        lead = f"results/knee-lead/{model}/best.npz"
+        if os.path.exists(lead):
+            table[f"{model} knee lead"] = judge(lead, model, {})
     if args.markdown:
         cols = list(table)
         print("| | " + " | ".join(cols) + " |")
