@@ -30,7 +30,7 @@ JOINTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "rig
 # The committed tail gait's brain: steering, arrival and mirrored-turn reflexes on.
 REFLEXES = BrainConfig(steer_gain=-4.0, steer_max=1.3, stop_radius_m=1.0,
                        mirror_right_turns=True)
-KNEE_LEAD = BrainConfig(knee_lead=1.0, stop_radius_m=1.0)  # the knee-lead tail gait's brain
+KNEE_LEAD = BrainConfig(knee_lead=1.0)  # the knee lead alone
 
 
 def tick_us(population: int, ticks: int = 4000, repeats: int = 7,
@@ -68,7 +68,7 @@ def main() -> None:
     print(f"with the committed tail's reflexes (steering, arrival, mirror; about half the "
           f"rows mirrored): {result['reflexes_tick_us_population_200']:.1f} µs for 200, "
           f"{result['reflexes_tick_us_single']:.1f} µs for one")
-    print(f"with the knee lead and arrival: {result['knee_lead_tick_us_population_200']:.1f} "
+    print(f"with the knee lead: {result['knee_lead_tick_us_population_200']:.1f} "
           f"µs for 200, {result['knee_lead_tick_us_single']:.1f} µs for one")
     print(json.dumps(result))
 

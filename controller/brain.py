@@ -417,15 +417,17 @@ class Controller:
         """The knee folds on the hip's protraction rate (knee_lead, docs/controller.md,
         "Knee timing"); the ankle takes the change back, so the foot stays parallel to the
         torso as in the plain target map."""
-        swing = (y[0::2] - y[1::2]).T  # (P, 2): left, right, in units of y
+        swing = y[0::2] - y[1::2]  # (2, P): left, right, in units of y
         last = swing if self._last_swing is None else self._last_swing
-        self._last_swing = swing.copy()
-        tau = self.config.knee_lead_s / self.parameters[:, _RATE:_RATE + 1]
-        protraction = np.maximum(0.0, (last - swing) * (tau / self.config.dt))
-        flex = y[1::2].T
-        change = (self.config.knee_lead * self._knee_fold_gain) * (protraction - flex)
-        targets[:, self._lead_knee_cols] += change
-        targets[:, self._steer_ankles] -= change
+        self._last_swing = swing
+        fold = last - swing  # the protraction over this tick
+        # (knee_lead_s / rate) / dt, in this order: the committed gaits were evolved so
+        fold *= (self.config.knee_lead_s / self.parameters[:, _RATE]) / self.config.dt
+        np.maximum(fold, 0.0, out=fold)
+        fold -= y[1::2]  # less the flexor's fold, which the plain map already gave
+        fold *= self.config.knee_lead * self._knee_fold_gain
+        targets[:, self._lead_knee_cols] += fold.T
+        targets[:, self._steer_ankles] -= fold.T
         return targets
 
     def tick(self, body: BodyState, joint_positions: np.ndarray,

@@ -1,15 +1,16 @@
 """The committed results still hold with the current code, and hold to their figures.
 
 Each committed genome is replayed for its 50 s episode on the paper scenario: the robust
-gaits (results/<model>/best.npz, evolved over scenarios with the steering reflex, issue 15)
-and the single-scenario ones (results/paper/<model>/best.npz, issue 14's run folders; the
-same file is results/<model>/paper.npz). E is bit-identical to its committed replay.json;
-it never falls by the contact rule; its outcome belongs to the gait, not to the step
-(closest and final eye distance agree within max(0.3 m, 10 %), and the fall verdict too,
-at half the physics timestep: issue 14, item 1); and its gait meets the figures in
-FIGURES. Those are issue 14's (item 6) where the gait meets them, else what it measured
-when it was committed (marked "not yet"), so a change that makes a gait worse fails here
-instead of silently.
+gaits (results/<model>/best.npz, evolved over scenarios with the steering reflex, issue 15),
+the single-scenario ones (results/paper/<model>/best.npz, issue 14's run folders; the same
+file is results/<model>/paper.npz), and the single-scenario gaits evolved with the knee
+lead (results/knee-lead/<model>/, docs/controller.md "Knee timing"). E is bit-identical to
+its committed replay.json; it never falls by the contact rule; its outcome belongs to the
+gait, not to the step (closest and final eye distance agree within max(0.3 m, 10 %), and
+the fall verdict too, at half the physics timestep: issue 14, item 1); and its gait meets
+the figures in FIGURES. Those are issue 14's (item 6) where the gait meets them, else what
+it measured when it was committed (marked "not yet"), so a change that makes a gait worse
+fails here instead of silently.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from sim.variants import morphology
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 MODELS = ("tail", "biped", "anatomical")
-FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}") if (RESULTS / f / "replay.json").is_file()]
+FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}", f"knee-lead/{m}")
+           if (RESULTS / f / "replay.json").is_file()]
 
 # folder -> figure -> (low, high); None: unbounded on that side. Issue 14's figure where the
 # committed gait meets it; "not yet": what it measured when committed, a little slack.
