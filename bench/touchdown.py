@@ -2,13 +2,15 @@
 
     python bench/touchdown.py GENOME [GENOME …] [--markdown]
 
-Replays each genome on the paper scenario (`trex.replay`, its trajectory written to a
-temporary file) and, in the tick before each touchdown (a foot's vertical load rising past
-sim/contacts.py's 5 % of body weight, after the 3 s start), splits the foot's horizontal
+Replays each genome on the paper scenario through the evaluator with every tick's full
+physics state recorded (the actuators' filter state too, so the contact forces are the
+episode's own) and, in the tick before each touchdown, splits the foot's horizontal
 velocity (its centre of mass, forward along the world x) into what each degree of freedom
-contributes: the Jacobian's column times that dof's velocity. A foot that lands still
-slips little; one that lands moving skids until friction stops it, and the split says
-whether the body's travel, its pitching, or a joint's swing set it moving.
+contributes: the Jacobian's column times that dof's velocity. A touchdown is a foot's
+vertical load rising past sim/contacts.py's 5 % of body weight after at least its SWING_S
+off the ground (shorter gaps are bounces within one stance), after the 3 s start. A foot
+that lands still slips little; one that lands moving skids until friction stops it, and
+the split says whether the body's travel, its pitching, or a joint's swing set it moving.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from typing import NamedTuple
 
 import numpy as np
@@ -49,57 +50,50 @@ def _dof_parts(m) -> list[str]:
     return parts
 
 
-def touchdowns(trajectory: str) -> Touchdowns:
+def audit(path: str) -> Touchdowns:
     import mujoco
 
-    from sim.contacts import LOADED_BW
+    from controller.brain import CONTROL_DT
+    from sim.builder import build_spec
+    from sim.contacts import LOADED_BW, SWING_S, body_weight_n
+    from sim.evaluator import EpisodeSpec, PopulationEvaluator
+    from sim.readout import SensorLayout
+    from sim.variants import morphology
+    from trex.genomes import read_genome
 
-    with np.load(trajectory, allow_pickle=False) as d:
-        time, qpos, qvel = d["time"], d["qpos"], d["qvel"]
-        m = mujoco.MjModel.from_xml_string(str(d["model_xml"]))
+    g = read_genome(path)
+    built = build_spec(morphology(g.model), scale=g.scale, name=g.model)
+    with PopulationEvaluator(built, g.brain, EpisodeSpec(steps=g.steps, record=True),
+                             1) as ev:
+        ev.evaluate(g.vector[None])
+        rec = ev.last_recording
+    assert rec is not None  # record=True
+    m = built.model
     data = mujoco.MjData(m)
-    weight = float(m.body_subtreemass[1] * -m.opt.gravity[2])
-    feet = [m.body(f"{s}_foot").id for s in ("left", "right")]
+    sl = SensorLayout.of(m, built.joint_names, built.destination).slices
+    weight = body_weight_n(m)
+    time = np.arange(len(rec.states)) * CONTROL_DT
+    swing = max(1, round(SWING_S / CONTROL_DT))
     dofs = _dof_parts(m)
-    load = np.zeros((len(time), 2))
-    contrib = np.zeros((len(time), 2, m.nv))
-    jac, f6 = np.zeros((3, m.nv)), np.zeros(6)
-    for t in range(len(time)):
-        data.qpos[:], data.qvel[:] = qpos[t], qvel[t]
-        mujoco.mj_forward(m, data)
-        for c in range(data.ncon):
-            con = data.contact[c]
-            bodies = (m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2])
-            for k, foot in enumerate(feet):
-                if foot in bodies:
-                    mujoco.mj_contactForce(m, data, c, f6)
-                    load[t, k] += f6[0] / weight
-        for k, foot in enumerate(feet):
+    jac = np.zeros((3, m.nv))
+    rows, torso = [], []
+    for side in ("left", "right"):
+        loaded = rec.sensordata[:, 0, sl[f"contact_{side}_foot"]][:, 3] > LOADED_BW * weight
+        # ticks off the ground in the `swing` ticks up to and including each tick
+        off = np.convolve(~loaded, np.ones(swing, dtype=int))[:len(loaded)]
+        ticks = np.flatnonzero(~loaded[:-1] & loaded[1:] & (off[:-1] >= swing))
+        foot = m.body(f"{side}_foot").id
+        for t in ticks[time[ticks] > SETTLE_S]:
+            mujoco.mj_setState(m, data, rec.states[t, 0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+            mujoco.mj_forward(m, data)
             mujoco.mj_jacBodyCom(m, data, jac, None, foot)
-            contrib[t, k] = jac[0] * data.qvel
-    on = load > LOADED_BW
-    rows, which = [], []
-    for k in range(2):
-        before = np.flatnonzero(~on[:-1, k] & on[1:, k])
-        before = before[time[before] > SETTLE_S]
-        rows.append(contrib[before, k])
-        which.append(before)
-    c = np.concatenate(rows)
-    ticks = np.concatenate(which)
-
+            rows.append(jac[0] * data.qvel)
+            torso.append(float(data.qvel[0]))
+    c = np.array(rows).reshape(-1, m.nv)
     parts: dict[str, np.ndarray] = {}
     for i, p in enumerate(dofs):
         parts[p] = parts.get(p, np.zeros(len(c))) + c[:, i]
-    return Touchdowns(len(c), c.sum(axis=1), qvel[ticks, 0], parts)
-
-
-def audit(genome: str) -> Touchdowns:
-    import trex
-
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "trajectory.npz")
-        trex.replay(genome, trajectory=path)
-        return touchdowns(path)
+    return Touchdowns(len(c), c.sum(axis=1), np.array(torso), parts)
 
 
 ORDER = ("travel", "pitch", "hip", "knee", "ankle", "roll/yaw", "other")

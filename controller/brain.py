@@ -229,6 +229,7 @@ _RATE, _FATIGUE, _OFFSET, _GAIN = 4, 5, 6, 7
 _SIDES_SWAPPED = [2, 3, 0, 1]  # the four tonic columns, the right pair's first
 SIDE_WINDOW = 0.2  # of the start ramp: when a mirrored individual's side may still be chosen
 PAD_COLUMNS = 16
+MIN_LEAD_RATE = 1e-3  # the knee lead's rate_scale floor (only a range reaching 0 gets there)
 
 
 class Controller:
@@ -323,7 +324,7 @@ class Controller:
         self._sided = np.zeros(self.population, dtype=bool)
         self._sides_fixed = False
         self._any_mirrored = False
-        self._last_swing: np.ndarray | None = None  # (P, 2), for the knee's lead
+        self._last_swing: np.ndarray | None = None  # (2, P), for the knee's lead
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -403,26 +404,35 @@ class Controller:
                                           p[:, 4:]], axis=1)
         return np.where(m, (targets - self.stance)[:, self._swap_sides] + self.stance, targets)
 
-    def _steer(self, targets: np.ndarray, geometry: EyeGeometry, y: np.ndarray) -> np.ndarray:
-        """Each hip's oscillating part × (1 ∓ s), left/right; the ankle takes the change
-        back, so the foot stays parallel to the torso as in the plain target map (unless
-        the final clamp then stops the hip at its limit: the ankle keeps the whole change)."""
+    def _steer(self, targets: np.ndarray, skew: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Each hip's oscillating part × (1 ∓ s), left/right (s = `skew`, (P,)); the ankle
+        takes the change back, so the foot stays parallel to the torso as in the plain
+        target map (unless the final clamp then stops the hip at its limit: the ankle keeps
+        the whole change)."""
         swing = self._hip_swing_gain * (y[0::2] - y[1::2]).T  # (P, 2): left, right
-        change = swing * (self.steering(geometry)[:, None] * [-1.0, 1.0])
+        change = swing * (skew[:, None] * [-1.0, 1.0])
         targets[:, self._steer_hips] += change
         targets[:, self._steer_ankles] -= change
         return targets
 
-    def _lead_knees(self, targets: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def _lead_knees(self, targets: np.ndarray, y: np.ndarray,
+                    skew: np.ndarray | None) -> np.ndarray:
         """The knee folds on the hip's protraction rate (knee_lead, docs/controller.md,
         "Knee timing"); the ankle takes the change back, so the foot stays parallel to the
-        torso as in the plain target map."""
+        torso as in the plain target map. With the steering reflex on (`skew`, (P,)), the
+        rate is the steered hip's: past a skew of 1 the inner hip swings in the opposite
+        phase, and its knee must fold as that hip protracts, not as its flexor fires."""
         swing = y[0::2] - y[1::2]  # (2, P): left, right, in units of y
+        if skew is not None:
+            swing = swing * (1.0 + np.array([[-1.0], [1.0]]) * skew)
         last = swing if self._last_swing is None else self._last_swing
         self._last_swing = swing
         fold = last - swing  # the protraction over this tick
         # (knee_lead_s / rate) / dt, in this order: the committed gaits were evolved so
-        fold *= (self.config.knee_lead_s / self.parameters[:, _RATE]) / self.config.dt
+        # A rate_scale range may reach 0 (a frozen oscillator, no protraction): keep 0 · ∞
+        # from turning the knee's target into NaN.
+        rate = np.maximum(self.parameters[:, _RATE], MIN_LEAD_RATE)
+        fold *= (self.config.knee_lead_s / rate) / self.config.dt
         np.maximum(fold, 0.0, out=fold)
         fold -= y[1::2]  # less the flexor's fold, which the plain map already gave
         fold *= self.config.knee_lead * self._knee_fold_gain
@@ -468,10 +478,11 @@ class Controller:
         if self._per_row_gain:
             y *= pt[_GAIN]
         targets = (self._targets_of_t @ f)[:, :P].T
+        skew = self.steering(geometry) if self.config.steer_gain else None
         if self.config.knee_lead:
-            targets = self._lead_knees(targets, y[:, :P])
-        if self.config.steer_gain:
-            targets = self._steer(targets, geometry, y[:, :P])
+            targets = self._lead_knees(targets, y[:, :P], skew)
+        if skew is not None:
+            targets = self._steer(targets, skew, y[:, :P])
         if self.config.mirror_right_turns:
             targets = self._mirror_out(targets)
         self.time += self.config.dt

@@ -303,6 +303,21 @@ def test_the_knee_lead_folds_the_knee_while_the_hip_protracts_and_only_then():
         BrainConfig(knee_lead=1.5)
 
 
+def test_the_knee_lead_follows_the_steered_hip_even_when_its_swing_reverses():
+    g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
+    steer = BrainConfig(knee_lead=1.0, steer_gain=-4.0, steer_max=1.3)
+    turn = math.radians(20)  # s = clip(−4 · 20°, ±1.3) = −1.3: the right hip swings reversed
+    aside = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[math.cos(-turn), math.sin(-turn), 0]] * 2,
+                       destination=(15.0, 0.0, 4.0))
+    c = _controller(g, steer)
+    assert float(c.steering(eye_geometry(aside))[0]) == -1.3
+    a = np.array([c.tick(aside, STANCE)[0] for _ in range(600)])[-300:]
+    for hip, knee in ((0, 1), (3, 4)):
+        rate, fold = np.diff(a[:, hip]), a[1:, knee] - STANCE[knee]
+        assert np.all(np.abs(fold[rate > 1e-4]) < 1e-9), hip  # straight while it retracts
+        assert np.all(fold[rate < -1e-3] > 0.0), hip  # folded while it protracts
+
+
 def _mirror_world(body, q):
     """The same world seen in a mirror across the body's sagittal plane (y → −y)."""
     flip = np.array([1.0, -1.0, 1.0])
