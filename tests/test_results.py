@@ -88,12 +88,25 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "peak_ground_force_bw": (None, 4.7),  # not yet: ≤ 2.5
         "feet_off_fraction": (None, 0.09),  # not yet a walk: it hops, airborne 8.6 %
     },
+    "knee-lead/tail": {  # the knee lead (docs/controller.md, "Knee timing"): a walk
+        "tail_share": (None, 0.25),
+        "tail_push_n_s": (None, 0.0),
+        "head_neck_torso_share": (None, 0.0),
+        "speed_until_arrival_m_s": (0.8, None),
+        "min_eye_distance_m": (None, 1.5),
+        "final_eye_distance_m": (None, 1.5),
+        "abs_final_pitch_deg": (None, 20.0),
+        "feet_off_fraction": (None, 0.0),  # a walk: always a foot on the ground …
+        "duty_factor_walking": (0.55, None),  # … each down more than half the time
+        "slip_per_distance": (None, 0.16),  # not yet: ≤ 0.10
+        "peak_ground_force_bw": (None, 2.7),  # not yet: ≤ 2.5
+    },
 }
 # Does the closest eye distance agree at half the step? The single-scenario tail gait's
 # path drifts 0.9 m further from the goal at 1/960 s (not yet); its fall verdict and final
 # distance agree.
 CLOSEST_AGREES = {"tail": True, "biped": True, "paper/tail": False, "paper/biped": True,
-                  "paper/anatomical": True}
+                  "paper/anatomical": True, "knee-lead/tail": True}
 
 
 def agree(a: float, b: float) -> bool:
@@ -160,6 +173,7 @@ def test_the_gait_holds_its_figures(committed):
         "final_eye_distance_m": rep["final_eye_distance_m"],
         "abs_final_pitch_deg": abs(rep["final_pitch_deg"]),
         "feet_off_fraction": g["feet_off_fraction"],
+        "duty_factor_walking": min(g["duty_factor_walking"].values()),
     }
     for name, (lo, hi) in FIGURES[folder].items():
         v = values[name]
