@@ -101,12 +101,25 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "slip_per_distance": (None, 0.16),  # not yet: ≤ 0.10
         "peak_ground_force_bw": (None, 2.7),  # not yet: ≤ 2.5
     },
+    "knee-lead/anatomical": {  # the knee lead: a limping walk (docs/evolution.md)
+        "feet_share": (0.99, None),
+        "tail_share": (None, 0.0),
+        "abs_final_pitch_deg": (None, 20.0),
+        "speed_until_arrival_m_s": (0.8, None),
+        "min_eye_distance_m": (None, 1.5),
+        "final_eye_distance_m": (None, 1.5),
+        "feet_off_fraction": (None, 0.0),
+        "duty_factor_walking": (0.55, None),
+        "slip_per_distance": (None, 0.27),  # not yet: ≤ 0.10
+        "peak_ground_force_bw": (None, 3.9),  # not yet: ≤ 2.5
+    },
 }
 # Does the closest eye distance agree at half the step? The single-scenario tail gait's
 # path drifts 0.9 m further from the goal at 1/960 s (not yet); its fall verdict and final
 # distance agree.
 CLOSEST_AGREES = {"tail": True, "biped": True, "paper/tail": False, "paper/biped": True,
-                  "paper/anatomical": True, "knee-lead/tail": True}
+                  "paper/anatomical": True, "knee-lead/tail": True,
+                  "knee-lead/anatomical": True}
 
 
 def agree(a: float, b: float) -> bool:
