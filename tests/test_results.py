@@ -4,11 +4,12 @@ Each committed genome is replayed for its 50 s episode on the paper scenario: th
 gaits (results/<model>/best.npz, evolved over scenarios with the steering reflex, issue 15),
 the single-scenario ones (results/paper/<model>/best.npz, issue 14's run folders; the same
 file is results/<model>/paper.npz), and the single-scenario gaits evolved with the knee
-lead (results/knee-lead/<model>/, docs/controller.md "Knee timing"). E is bit-identical to
-its committed replay.json; it never falls by the contact rule; its outcome belongs to the
-gait, not to the step (closest and final eye distance agree within max(0.3 m, 10 %), and
-the fall verdict too, at half the physics timestep: issue 14, item 1); and its gait meets
-the figures in FIGURES. Those are issue 14's (item 6) where the gait meets them, else what
+lead (results/knee-lead/<model>/, docs/controller.md "Knee timing"). E is its committed
+replay.json's (bit for bit on the kind of CPU that recorded it; SAME_E across CPUs); it
+never falls by the contact rule; its outcome belongs to the gait, not to the step
+(closest and final eye distance agree within max(0.3 m, 10 %), and the fall verdict too,
+at half the physics timestep: issue 14, item 1); and its gait meets the figures in
+FIGURES. Those are issue 14's (item 6) where the gait meets them, else what
 it measured when it was committed (marked "not yet"), so a change that makes a gait worse
 fails here instead of silently.
 """
@@ -113,13 +114,32 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "slip_per_distance": (None, 0.27),  # not yet: ≤ 0.10
         "peak_ground_force_bw": (None, 3.9),  # not yet: ≤ 2.5
     },
+    "knee-lead/biped": {  # the knee lead and the arrival reflex: it arrives and stays
+        "feet_share": (0.99, None),
+        "abs_final_pitch_deg": (None, 20.0),
+        "min_eye_distance_m": (None, 1.5),
+        "final_eye_distance_m": (None, 1.5),
+        "feet_off_fraction": (None, 0.0),
+        "duty_factor_walking": (0.55, None),
+        "speed_until_arrival_m_s": (0.6, None),  # not yet: ≥ 0.8
+        "slip_per_distance": (None, 0.31),  # not yet: ≤ 0.10
+        "peak_ground_force_bw": (None, 2.75),  # not yet: ≤ 2.5
+    },
 }
 # Does the closest eye distance agree at half the step? The single-scenario tail gait's
 # path drifts 0.9 m further from the goal at 1/960 s (not yet); its fall verdict and final
 # distance agree.
 CLOSEST_AGREES = {"tail": True, "biped": True, "paper/tail": False, "paper/biped": True,
                   "paper/anatomical": True, "knee-lead/tail": True,
-                  "knee-lead/anatomical": True}
+                  "knee-lead/anatomical": True, "knee-lead/biped": True}
+
+
+# E is bit for bit on the kind of machine that recorded it (tests/test_evolve_cli.py holds
+# that within one run). Across CPUs, MuJoCo's and OpenBLAS's code paths for other
+# instruction sets (AVX-512 against AVX2) round differently: the results committed
+# before 2026-12-18 replay 1e-9 to 4e-9 relative off on an AVX2-only AMD EPYC. Any change
+# to the controller or physics moves E far more than this.
+SAME_E = 1e-7
 
 
 def agree(a: float, b: float) -> bool:
@@ -141,7 +161,7 @@ def test_replays_bit_for_bit(committed):
     folder, path, rep = committed
     saved = json.loads((RESULTS / folder / "replay.json").read_text())
     assert trex.read_genome(path, model=_model(folder)).steps == 3000  # the paper's 50 s
-    assert rep["fitness"] == saved["fitness"]
+    assert rep["fitness"] == pytest.approx(saved["fitness"], rel=SAME_E)
 
 
 @pytest.mark.parametrize("model", [m for m in MODELS if (RESULTS / m / "paper.npz").is_file()])
@@ -217,4 +237,4 @@ def test_the_first_results_replay_bit_for_bit_on_their_own_physics():
         with PopulationEvaluator(build_spec(m, name=model), g.brain,
                                  EpisodeSpec(steps=g.steps, fall_rule="height")) as ev:
             r = ev.evaluate(g.vector[None])
-        assert float(r.fitness[0]) == g.meta.fitness
+        assert float(r.fitness[0]) == pytest.approx(g.meta.fitness, rel=SAME_E)
