@@ -117,11 +117,13 @@ class BrainConfig:
     mirror_right_turns: bool = False
     # The knee's timing (docs/controller.md, "Knee timing"): the knee's fold is
     # (1 − knee_lead)·y_flex + knee_lead·max(0, protraction), protraction the hip swing's
-    # forward rate × knee_lead_s / rate_scale (≈ 1/ω, so it has the swing's own size). A
-    # knee that folds while the hip protracts is straight again when the leg is forward,
-    # so the foot lands as the hip turns back instead of mid-swing. 0 = the paper's map.
+    # forward rate × knee_lead_s / rate_scale. A knee that folds while the hip protracts
+    # is straight again when the leg is forward, so the foot lands as the hip turns back
+    # instead of mid-swing. 0 = the paper's map.
     knee_lead: float = 0.0
-    knee_lead_s: float = 0.24  # 1/(2π · 0.66 Hz), the free oscillator at rate_scale 1
+    # A gain: 1/ω of a single pair at 0.66 Hz (the coupled network runs slower, and its
+    # swing switches faster than a sine, so the fold comes out larger than the swing).
+    knee_lead_s: float = 0.24
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -230,6 +232,7 @@ _SIDES_SWAPPED = [2, 3, 0, 1]  # the four tonic columns, the right pair's first
 SIDE_WINDOW = 0.2  # of the start ramp: when a mirrored individual's side may still be chosen
 PAD_COLUMNS = 16
 MIN_LEAD_RATE = 1e-3  # the knee lead's rate_scale floor (only a range reaching 0 gets there)
+_LEFT_RIGHT = np.array([[-1.0], [1.0]])  # a skew's sign per leg, neuron-major
 
 
 class Controller:
@@ -424,20 +427,21 @@ class Controller:
         phase, and its knee must fold as that hip protracts, not as its flexor fires."""
         swing = y[0::2] - y[1::2]  # (2, P): left, right, in units of y
         if skew is not None:
-            swing = swing * (1.0 + np.array([[-1.0], [1.0]]) * skew)
+            swing = swing * (1.0 + _LEFT_RIGHT * skew)
         last = swing if self._last_swing is None else self._last_swing
         self._last_swing = swing
         fold = last - swing  # the protraction over this tick
-        # (knee_lead_s / rate) / dt, in this order: the committed gaits were evolved so
-        # A rate_scale range may reach 0 (a frozen oscillator, no protraction): keep 0 · ∞
-        # from turning the knee's target into NaN.
+        # A rate_scale range may reach 0 (a frozen oscillator, no protraction): the floor
+        # keeps 0 · ∞ from turning the knee's target into NaN. (knee_lead_s / rate) / dt
+        # in this order: the committed gaits were evolved with it, bit for bit.
         rate = np.maximum(self.parameters[:, _RATE], MIN_LEAD_RATE)
         fold *= (self.config.knee_lead_s / rate) / self.config.dt
         np.maximum(fold, 0.0, out=fold)
         fold -= y[1::2]  # less the flexor's fold, which the plain map already gave
         fold *= self.config.knee_lead * self._knee_fold_gain
-        targets[:, self._lead_knee_cols] += fold.T
-        targets[:, self._steer_ankles] -= fold.T
+        change = fold.T
+        targets[:, self._lead_knee_cols] += change
+        targets[:, self._steer_ankles] -= change
         return targets
 
     def tick(self, body: BodyState, joint_positions: np.ndarray,

@@ -9,9 +9,9 @@ replay.json's (bit for bit on the kind of CPU that recorded it; SAME_E across CP
 never falls by the contact rule; its outcome belongs to the gait, not to the step
 (closest and final eye distance agree within max(0.3 m, 10 %), and the fall verdict too,
 at half the physics timestep: issue 14, item 1); and its gait meets the figures in
-FIGURES. Those are issue 14's (item 6) where the gait meets them, else what
-it measured when it was committed (marked "not yet"), so a change that makes a gait worse
-fails here instead of silently.
+FIGURES. Those are issue 14's (item 6) where the gait meets them, else what it measured
+when it was committed (marked "not yet"), so a change that makes a gait worse fails here
+instead of silently.
 """
 
 from __future__ import annotations
