@@ -11,8 +11,9 @@ One `Controller` ticks P genomes at once (P = 1 for a single body). Per tick:
 4. joint targets, linear in the CPG outputs: hip = stance + offset + g_h·(y_ext − y_flex),
    knee = stance + g_k·y_flex (the knee folds while the leg swings forward), and the ankle
    cancels both so the foot stays parallel to the torso;
-5. the reflexes, off by default: arrival (the tonic drive fades near the destination) and
-   steering (each hip's swing skewed by the destination's bearing), docs/controller.md;
+5. the reflexes, off by default: arrival (the tonic drive fades near the destination),
+   steering (each hip's swing skewed by the destination's bearing) and balance (both hips
+   offset by the torso's pitch), docs/controller.md;
 6. for the first `ramp_s` seconds, a smooth blend from the pose the body had at reset, so
    the CPG never jolts the body; then a clamp to the joint limits.
 """
@@ -58,9 +59,11 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
-    "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10)}
+    "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10),
+    "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
+    "pitch_rate_s": (0, 10)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m",
-            "knee_lead_s")
+            "knee_lead_s", "pitch_rate_s")
 FLAGS = ("mirror_right_turns",)
 RANGE_LIMIT = 100.0  # |low|, |high| of any CPG parameter's range (ranges are closed too)
 
@@ -124,6 +127,17 @@ class BrainConfig:
     # A gain: 1/ω of a single pair at 0.66 Hz (the coupled network runs slower, and its
     # swing switches faster than a sine, so the fold comes out larger than the swing).
     knee_lead_s: float = 0.24
+    # The balance reflex (docs/controller.md, "Balance"): both hips (the ankles taking it
+    # back) + pitch_gain · (pitch − pitch_ref), pitch the sensed torso pitch (rad,
+    # nose-down positive). With the feet down, a hip that swings forward pitches the torso
+    # nose-down: a positive gain resists a sit-back. 0 = off, as for every genome before it.
+    pitch_gain: float = 0.0
+    pitch_ref: float = 0.0
+    # … + pitch_rate_gain · the pitch's rate (rad/s), low-passed over pitch_rate_s: the
+    # damping a torso rocking at the step rate needs. The sensed pitch is noisy (a
+    # difference of two readings 1/60 s apart multiplies the noise by 85), hence the filter.
+    pitch_rate_gain: float = 0.0
+    pitch_rate_s: float = 0.1
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -328,6 +342,8 @@ class Controller:
         self._sides_fixed = False
         self._any_mirrored = False
         self._last_swing: np.ndarray | None = None  # (2, P), for the knee's lead
+        self._last_pitch: np.ndarray | None = None  # (P,), for the balance reflex's rate
+        self._pitch_rate = np.zeros(self.population)
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -444,6 +460,25 @@ class Controller:
         targets[:, self._steer_ankles] -= change
         return targets
 
+    def _balance(self, targets: np.ndarray, body: BodyState) -> np.ndarray:
+        """Both hips + pitch_gain · (pitch − pitch_ref) + pitch_rate_gain · its filtered
+        rate, the ankles taking it back (as a hip offset does); side-free, so it needs no
+        mirroring. No attitude reading (NaN, an IMU lost on the rig) reads as pitch_ref."""
+        c = self.config
+        pitch = np.nan_to_num(np.reshape(np.asarray(body.pitch, dtype=float),
+                                         (self.population,)), nan=c.pitch_ref)
+        change = c.pitch_gain * (pitch - c.pitch_ref)
+        if c.pitch_rate_gain:
+            if self._last_pitch is not None:
+                alpha = c.dt / (c.pitch_rate_s + c.dt)
+                self._pitch_rate += alpha * ((pitch - self._last_pitch) / c.dt
+                                             - self._pitch_rate)
+            self._last_pitch = pitch
+            change = change + c.pitch_rate_gain * self._pitch_rate
+        targets[:, self._steer_hips] += change[:, None]
+        targets[:, self._steer_ankles] -= change[:, None]
+        return targets
+
     def tick(self, body: BodyState, joint_positions: np.ndarray,
              geometry: EyeGeometry | None = None) -> np.ndarray:
         """One 1/60 s control tick: body state and joint angles in, joint targets out.
@@ -489,6 +524,8 @@ class Controller:
             targets = self._steer(targets, skew, y[:, :P])
         if self.config.mirror_right_turns:
             targets = self._mirror_out(targets)
+        if self.config.pitch_gain or self.config.pitch_rate_gain:
+            targets = self._balance(targets, body)
         self.time += self.config.dt
         self.ticks += 1
         if self.time < self.config.ramp_s:

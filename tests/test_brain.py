@@ -126,7 +126,7 @@ def test_batched_and_single_agree():
     P = 6
     g = rng.uniform(-4, 4, (P, genome.N_GENES))
     config = BrainConfig(outputs=("u_left", "rate_scale", "fatigue", "output_gain"),
-                         feedback_gain=0.3)
+                         feedback_gain=0.3, pitch_gain=0.2, pitch_rate_gain=-0.1)
     batch = _controller(g, config)
     singles = [_controller(g[i], config) for i in range(P)]
     for _ in range(200):
@@ -274,6 +274,45 @@ def test_the_steering_reflex_skews_each_hips_swing_by_the_goals_bearing(outputs)
     assert abs(on.steering(eye_geometry(behind))[0]) == most
     with pytest.raises(ConfigError, match="steer_max"):
         BrainConfig(steer_max=2.5)
+
+
+def test_the_balance_reflex_offsets_both_hips_by_the_pitch_and_its_filtered_rate():
+    g = np.random.default_rng(14).uniform(-4, 4, genome.N_GENES)
+    eyes, facing = [[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]]
+    off = _controller(g)
+    idle = _controller(g, BrainConfig(pitch_rate_s=2.0, pitch_ref=0.3))
+    for _ in range(120):  # both gains 0: the paper's brain, bit for bit, at any pitch
+        tilted = body_state(eyes, facing, pitch=0.4)
+        np.testing.assert_array_equal(idle.tick(tilted, STANCE), off.tick(tilted, STANCE))
+    k, ref, kd, tau = 0.2, 0.05, -0.5, 0.1
+    on = _controller(g, BrainConfig(pitch_gain=k, pitch_ref=ref, pitch_rate_gain=kd,
+                                    pitch_rate_s=tau))
+    plain = _controller(g)
+    rate = 0.1  # rad/s, nose going down
+    a, b, pitches = [], [], []
+    for t in range(600):
+        pitch = -0.2 + rate * max(t - 300, 0) / 60
+        body = body_state(eyes, facing, pitch=pitch)
+        a.append(on.tick(body, STANCE)[0])
+        b.append(plain.tick(body, STANCE)[0])
+        pitches.append(pitch)
+    a, b, pitches = np.array(a), np.array(b), np.array(pitches)
+    change = a - b
+    # a steady pitch: the P term alone, on both hips, the ankles taking it back
+    np.testing.assert_allclose(change[120:300, [0, 3]], k * (-0.2 - ref), atol=1e-12)
+    np.testing.assert_allclose(change[120:300, [2, 5]], -k * (-0.2 - ref), atol=1e-12)
+    np.testing.assert_array_equal(change[:, [1, 4]], 0.0)  # the knees are untouched
+    # a steady rate: after five time constants the filter has it within 1 %
+    late = slice(300 + 30, 600)
+    derivative = change[late, 0] - k * (pitches[late] - ref)
+    np.testing.assert_allclose(derivative[-1], kd * rate, rtol=0.01)
+    assert np.all(np.diff(derivative) <= 1e-12)  # approaching kd · rate from 0, no overshoot
+    # no attitude reading: it reads as pitch_ref, and the filter holds its last rate
+    blind = _controller(g, BrainConfig(pitch_gain=k, pitch_ref=ref))
+    np.testing.assert_array_equal(blind.tick(body_state(eyes, facing, pitch=np.nan), STANCE),
+                                  _controller(g).tick(body_state(eyes, facing), STANCE))
+    with pytest.raises(ConfigError, match="pitch_rate_s"):
+        BrainConfig(pitch_rate_s=0.0)
 
 
 def test_the_knee_lead_folds_the_knee_while_the_hip_protracts_and_only_then():
