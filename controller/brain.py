@@ -344,6 +344,7 @@ class Controller:
         self._last_swing: np.ndarray | None = None  # (2, P), for the knee's lead
         self._last_pitch: np.ndarray | None = None  # (P,), for the balance reflex's rate
         self._pitch_rate = np.zeros(self.population)
+        self._last_pitch_tick = np.zeros(self.population, dtype=np.int64)
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -463,17 +464,27 @@ class Controller:
     def _balance(self, targets: np.ndarray, body: BodyState) -> np.ndarray:
         """Both hips + pitch_gain · (pitch − pitch_ref) + pitch_rate_gain · its filtered
         rate, the ankles taking it back (as a hip offset does); side-free, so it needs no
-        mirroring. No attitude reading (NaN, an IMU lost on the rig) reads as pitch_ref."""
+        mirroring. A missing reading (NaN or ±inf: an IMU dropout on the rig) adds no P
+        term and leaves the filter as it was; the next reading's rate spans the gap. So the
+        rate does not jump when a reading goes or comes back, and no non-finite number
+        can stay in the filter."""
         c = self.config
-        pitch = np.nan_to_num(np.reshape(np.asarray(body.pitch, dtype=float),
-                                         (self.population,)), nan=c.pitch_ref)
-        change = c.pitch_gain * (pitch - c.pitch_ref)
+        pitch = np.reshape(np.asarray(body.pitch, dtype=float), (self.population,))
+        seen = np.isfinite(pitch)
+        error = np.where(seen, pitch - c.pitch_ref, 0.0)
+        change = c.pitch_gain * error
         if c.pitch_rate_gain:
-            if self._last_pitch is not None:
-                alpha = c.dt / (c.pitch_rate_s + c.dt)
-                self._pitch_rate += alpha * ((pitch - self._last_pitch) / c.dt
-                                             - self._pitch_rate)
-            self._last_pitch = pitch
+            if self._last_pitch is None:
+                self._last_pitch = np.where(seen, pitch, np.nan)
+                self._last_pitch_tick = np.full(self.population, self.ticks)
+            fresh = seen & np.isfinite(self._last_pitch)
+            alpha = c.dt / (c.pitch_rate_s + c.dt)
+            # over the ticks since the last reading: after a gap, the rate, not the sum
+            since = np.maximum(self.ticks - self._last_pitch_tick, 1) * c.dt
+            raw = np.where(fresh, (pitch - self._last_pitch) / since, self._pitch_rate)
+            self._pitch_rate += np.where(fresh, alpha * (raw - self._pitch_rate), 0.0)
+            self._last_pitch = np.where(seen, pitch, self._last_pitch)
+            self._last_pitch_tick = np.where(seen, self.ticks, self._last_pitch_tick)
             change = change + c.pitch_rate_gain * self._pitch_rate
         targets[:, self._steer_hips] += change[:, None]
         targets[:, self._steer_ankles] -= change[:, None]

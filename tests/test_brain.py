@@ -307,10 +307,23 @@ def test_the_balance_reflex_offsets_both_hips_by_the_pitch_and_its_filtered_rate
     derivative = change[late, 0] - k * (pitches[late] - ref)
     np.testing.assert_allclose(derivative[-1], kd * rate, rtol=0.01)
     assert np.all(np.diff(derivative) <= 1e-12)  # approaching kd · rate from 0, no overshoot
-    # no attitude reading: it reads as pitch_ref, and the filter holds its last rate
-    blind = _controller(g, BrainConfig(pitch_gain=k, pitch_ref=ref))
-    np.testing.assert_array_equal(blind.tick(body_state(eyes, facing, pitch=np.nan), STANCE),
-                                  _controller(g).tick(body_state(eyes, facing), STANCE))
+    # a missing reading (NaN, ±inf): no P term, the filter held, no jump when it returns
+    blind = _controller(g, BrainConfig(pitch_gain=k, pitch_ref=ref, pitch_rate_gain=kd,
+                                       pitch_rate_s=tau))
+    seen = _controller(g)
+    readings = [-0.2 + rate * t / 60 for t in range(300)]
+    readings[200:230] = [np.nan] * 15 + [np.inf] * 5 + [-np.inf] * 10
+    extra = []
+    for pitch in readings:
+        body = body_state(eyes, facing, pitch=pitch)
+        extra.append((blind.tick(body, STANCE) - seen.tick(body, STANCE))[0, 0])
+    extra = np.array(extra)
+    assert np.all(np.isfinite(extra))
+    held = extra[199] - k * (readings[199] - ref)  # the rate term just before the gap
+    np.testing.assert_allclose(extra[200:230], held, atol=1e-12)
+    np.testing.assert_allclose(held, kd * rate, rtol=0.01)
+    # back: the first difference spans the gap (31 ticks at the same rate): no kick
+    np.testing.assert_allclose(extra[230] - k * (readings[230] - ref), held, rtol=0.01)
     with pytest.raises(ConfigError, match="pitch_rate_s"):
         BrainConfig(pitch_rate_s=0.0)
 

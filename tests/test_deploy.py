@@ -117,6 +117,26 @@ def test_dry_run_never_writes_a_goal(rig, genome_file, capsys):
                for s in chain.servos)
 
 
+def test_a_balance_reflex_on_a_static_body_is_said_to_be_off(rig, genome_file, tmp_path,
+                                                            capsys):
+    """A static body's pitch never changes: the user hears the reflex is off, before any
+    torque, and the report keeps it; a genome without one hears nothing."""
+    _chain, port, cal = rig()
+    balanced = tmp_path / "balanced.npz"
+    assert main(["genome", str(genome_file), "--set", "brain.pitch_rate_gain=-0.2",
+                 "--out", str(balanced)]) == 0
+    capsys.readouterr()
+    run = ["deploy", "--port", port, "--calibration", str(cal), "--duration", "0.2",
+           "--dry-run", "--json", "--genome"]
+    assert main([*run, str(balanced)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: the genome's balance reflex" in err and "--body imu:PORT" in err
+    assert main([*run, str(genome_file)]) == 0
+    out, err = capsys.readouterr()
+    assert "warning" not in err
+    assert '"warnings": []' in out.splitlines()[-1]
+
+
 def test_hold_keeps_torque(rig, genome_file, capsys):
     chain, port, cal = rig()
     _code, rep = deploy(port, genome_file, cal, duration_s=0.5, hold=True)

@@ -84,6 +84,7 @@ class DeployReport:
     overrun_log: list[dict[str, Any]] = field(default_factory=list)
     signal: str | None = None  # the signal that ended the run, if one did
     camera: dict[str, Any] | None = None  # --body camera: camera_fps, pose_age_p99_ms, …
+    warnings: list[str] = field(default_factory=list)  # said before the run, kept here
 
     @property
     def exit_code(self) -> int:
@@ -306,7 +307,8 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
            loop: RealtimeLoop | None = None,
            stop: threading.Event | None = None, tags: str | os.PathLike[str] | None = None,
            camera_calibration: str | os.PathLike[str] | None = None,
-           imu: str | None = None, pose_stale_s: float = 0.5) -> DeployReport:
+           imu: str | None = None, pose_stale_s: float = 0.5,
+           warn: Callable[[str], None] | None = None) -> DeployReport:
     """Run `genome` on the servos at `port` for `duration_s`; the report of what happened.
 
     A safe stop (hardware error, failed bus cycles, a lost port) ends the run with torque
@@ -315,7 +317,8 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
     `status` receives a live status line once a second; `loop` and `stop` are injectable.
     `body` "camera:SOURCE" needs `tags` (TAGS.toml) and `camera_calibration` (CAM.json);
     `imu` (a port) then gives pitch and roll instead of the rig tag; a pose older than
-    `pose_stale_s` makes a safe stop.
+    `pose_stale_s` makes a safe stop. `warn` hears, before any torque, what the run will
+    lack (the same lines are the report's `warnings`).
     """
     check_range("duration_s", duration_s, 0, MAX_DURATION_S, " s")
     check_range("max_speed", max_speed, 0, MAX_SPEED_RAD_S, " rad/s")
@@ -331,6 +334,10 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
                           f"calibrates {list(calib.joint_names)}; refusing before any torque "
                           f"is enabled")
     brain = adapt_brain(g.brain, g.scale, calib.rig_scale)
+    warnings = blind_reflexes(brain, body)
+    for line in warnings:
+        if warn is not None:
+            warn(line)
     model = "rig" if g.model == "rig" or body.startswith(("twin", "camera")) else g.model
     stance, start_body, built = standing_body(model, calib.rig_scale)
     source, close_source = open_body(body, start_body, built,
@@ -389,7 +396,18 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
         dry_run=dry_run,
         overrun_log=[o._asdict() for o in stats.overrun_log],
         signal=caught[0] if caught else None,
-        camera=source.report() if isinstance(source, CameraBody) else None)
+        camera=source.report() if isinstance(source, CameraBody) else None,
+        warnings=warnings)
+
+
+def blind_reflexes(brain: BrainConfig, body: str) -> list[str]:
+    """What the genome's reflexes cannot sense from `body`: a static body's pitch never
+    changes, so a balance reflex (docs/controller.md, "Balance") does nothing on it."""
+    if body == "static" and (brain.pitch_gain or brain.pitch_rate_gain):
+        return ["the genome's balance reflex reads the torso's pitch, and --body static "
+                "holds it constant: the reflex is off for this run (give --body imu:PORT or "
+                "camera:SOURCE, which sense it)"]
+    return []
 
 
 def _num(v: float) -> float | None:

@@ -58,11 +58,15 @@ def run(args: argparse.Namespace) -> int:
         live[0] = True
         print(f"\r{line}", end="", file=sys.stderr, flush=True)
 
+    def warn(line: str) -> None:
+        print(f"trex deploy: warning: {line}", file=sys.stderr, flush=True)
+
     report = deploy(args.port, args.genome, args.calibration, baud=args.baud,
                     duration_s=args.duration, body=args.body, max_speed=args.max_speed,
                     dry_run=args.dry_run, hold=args.hold, status=status, tags=args.tags,
                     camera_calibration=args.camera_calibration, imu=args.imu,
-                    pose_stale_s=0.5 if args.pose_stale is None else args.pose_stale)
+                    pose_stale_s=0.5 if args.pose_stale is None else args.pose_stale,
+                    warn=warn)
     if live[0]:
         print(file=sys.stderr)  # end the live status line
     r = report.to_dict()
