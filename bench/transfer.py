@@ -3,7 +3,8 @@
     python bench/transfer.py results/paper/tail/best.npz [--scenarios robust --episodes 100]
 
 Evaluates the genome on the full-size tail model for its 50 s episode, and on the rig model
-with the Froude-adapted controller (CPG rates × √20, distances × 1/20) for the same number
+with the Froude-adapted controller (CPG rates × √20, the reflexes' times ÷ √20, distances
+× 1/20; calibration.scaling.adapt_brain) for the same number
 of gait cycles (50 s × √(1/20) = 11.2 s of rig time). Distances are compared in body
 lengths (divided by the model's scale).
 

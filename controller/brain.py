@@ -477,14 +477,18 @@ class Controller:
             if self._last_pitch is None:
                 self._last_pitch = np.where(seen, pitch, np.nan)
                 self._last_pitch_tick = np.full(self.population, self.ticks)
-            fresh = seen & np.isfinite(self._last_pitch)
-            alpha = c.dt / (c.pitch_rate_s + c.dt)
-            # over the ticks since the last reading: after a gap, the rate, not the sum
+            # A reading equal to the last is a held sample (a camera slower than the tick,
+            # skipped periods re-using one reading), not a body at rest: no new rate.
+            new = seen & (pitch != self._last_pitch)
+            fresh = new & np.isfinite(self._last_pitch)
+            # over the ticks since the last reading: after a gap, the rate, not the sum,
+            # and the filter's step as long as the gap, so its time constant holds
             since = np.maximum(self.ticks - self._last_pitch_tick, 1) * c.dt
+            alpha = since / (c.pitch_rate_s + since)
             raw = np.where(fresh, (pitch - self._last_pitch) / since, self._pitch_rate)
             self._pitch_rate += np.where(fresh, alpha * (raw - self._pitch_rate), 0.0)
-            self._last_pitch = np.where(seen, pitch, self._last_pitch)
-            self._last_pitch_tick = np.where(seen, self.ticks, self._last_pitch_tick)
+            self._last_pitch = np.where(new, pitch, self._last_pitch)
+            self._last_pitch_tick = np.where(new, self.ticks, self._last_pitch_tick)
             change = change + c.pitch_rate_gain * self._pitch_rate
         targets[:, self._steer_hips] += change[:, None]
         targets[:, self._steer_ankles] -= change[:, None]

@@ -324,6 +324,14 @@ def test_the_balance_reflex_offsets_both_hips_by_the_pitch_and_its_filtered_rate
     np.testing.assert_allclose(held, kd * rate, rtol=0.01)
     # back: the first difference spans the gap (31 ticks at the same rate): no kick
     np.testing.assert_allclose(extra[230] - k * (readings[230] - ref), held, rtol=0.01)
+    # held samples (a 10 Hz camera: each reading six ticks): the rate, not 0 then a spike
+    held_c = _controller(g, BrainConfig(pitch_rate_gain=kd, pitch_rate_s=tau))
+    level = _controller(g)
+    rates = []
+    for t in range(300):
+        body = body_state(eyes, facing, pitch=-0.2 + rate * (t - t % 6) / 60)
+        rates.append((held_c.tick(body, STANCE) - level.tick(body, STANCE))[0, 0] / kd)
+    np.testing.assert_allclose(rates[120:], rate, rtol=0.01)
     with pytest.raises(ConfigError, match="pitch_rate_s"):
         BrainConfig(pitch_rate_s=0.0)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -129,12 +130,13 @@ def test_a_balance_reflex_on_a_static_body_is_said_to_be_off(rig, genome_file, t
     run = ["deploy", "--port", port, "--calibration", str(cal), "--duration", "0.2",
            "--dry-run", "--json", "--genome"]
     assert main([*run, str(balanced)]) == 0
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert "warning: the genome's balance reflex" in err and "--body imu:PORT" in err
+    assert json.loads(out.splitlines()[-1])["warnings"][0].startswith("the genome's balance")
     assert main([*run, str(genome_file)]) == 0
     out, err = capsys.readouterr()
     assert "warning" not in err
-    assert '"warnings": []' in out.splitlines()[-1]
+    assert json.loads(out.splitlines()[-1])["warnings"] == []
 
 
 def test_hold_keeps_torque(rig, genome_file, capsys):
