@@ -50,16 +50,16 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "speed_until_arrival_m_s": (0.41, None),  # not yet: ≥ 0.8
         "feet_off_fraction": (None, 0.19),  # not yet a walk: on neither foot 18 % of the time
     },
-    "biped": {  # the robust, steering knee-lead biped with the balance reflex
+    "biped": {  # the robust biped evolved with the balance reflex (results/balance-robust)
         "feet_share": (0.99, None),
         "abs_final_pitch_deg": (None, 20.0),
         "min_eye_distance_m": (None, 1.5),
         "final_eye_distance_m": (None, 1.5),  # arrives and stays
         "duty_factor_walking": (0.55, None),  # each foot down more than half the time
-        "feet_off_fraction": (None, 0.0),  # always a foot on the ground
-        "slip_per_distance": (None, 0.66),  # not yet: ≤ 0.10
-        "speed_until_arrival_m_s": (0.38, None),  # not yet: ≥ 0.8
-        "peak_ground_force_bw": (None, 3.3),  # not yet: ≤ 2.5
+        "feet_off_fraction": (None, 0.03),  # not yet: 0 (on neither foot 2.7 % of the time)
+        "slip_per_distance": (None, 0.49),  # not yet: ≤ 0.10
+        "speed_until_arrival_m_s": (0.55, None),  # not yet: ≥ 0.8
+        "peak_ground_force_bw": (None, 3.15),  # not yet: ≤ 2.5
     },
     "paper/tail": {
         "tail_share": (None, 0.25),
