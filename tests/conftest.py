@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
 
 import pytest
 from hypothesis import settings
@@ -41,3 +42,15 @@ def wait_until(predicate, timeout: float = 5.0, poll: float = 0.01) -> bool:
             return True
         time.sleep(poll)
     return bool(predicate())
+
+
+def _sigint_as_a_terminal_gives_it() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+# Popen keyword arguments for a child that a test stops with SIGINT (Ctrl-C). A shell
+# starts a background job with SIGINT ignored, and a child inherits that: pytest run
+# from `nohup … &` (or a CI runner that does the same) would otherwise send SIGINT to a
+# process that cannot hear it. The child gets SIGINT's default before it starts, as from
+# a terminal, and Python then turns it into KeyboardInterrupt as usual.
+CTRL_C_ABLE = {"preexec_fn": _sigint_as_a_terminal_gives_it}

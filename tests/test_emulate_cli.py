@@ -10,11 +10,13 @@ import sys
 import dynamixel_sdk as sdk
 
 from calibration.record import Calibration
+from tests.conftest import CTRL_C_ABLE
 
 
 def start(*argv: str) -> tuple[subprocess.Popen, str]:
     proc = subprocess.Popen([sys.executable, "-m", "trex.cli", "emulate", *argv],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **CTRL_C_ABLE)
     path = proc.stdout.readline().strip()  # blocks until the first line: the pty path
     assert path.startswith("/dev/"), proc.stderr.read()
     return proc, path
@@ -32,7 +34,12 @@ def test_emulate_serves_until_interrupted():
         port.closePort()
     finally:
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        try:
+            _, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:  # never leave a server behind a failed test
+                proc.kill()
+                proc.communicate()
     assert proc.returncode == 0 and "served" in err and "Traceback" not in err
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from controller import genome as genome_io
-from tests.conftest import built, wait_until
+from tests.conftest import CTRL_C_ABLE, built, wait_until
 from trex.cli import main
 
 SMALL = ["--population", "8", "--steps", "60", "--workers", "2"]
@@ -114,13 +114,18 @@ def test_ctrl_c_leaves_a_checkpoint_and_exits_cleanly(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "trex.cli", "evolve", "--population", "8", "--steps",
          "300", "--generations", "1000", "--workers", "1", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    # Wait for the first generation's checkpoint (or the process dying early).
-    assert wait_until(lambda: (out / "checkpoint.npz").exists() or proc.poll() is not None,
-                      120), "no checkpoint within 120 s"
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **CTRL_C_ABLE)
+    try:
+        # Wait for the first generation's checkpoint (or the process dying early).
+        assert wait_until(lambda: (out / "checkpoint.npz").exists() or proc.poll() is not None,
+                          120), "no checkpoint within 120 s"
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:  # never leave a 1000-generation run behind a failed test
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130
     assert "interrupted" in err and "--resume" in err and "Traceback" not in err
     done = len(history(out))
