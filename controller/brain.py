@@ -129,8 +129,9 @@ class BrainConfig:
     knee_lead_s: float = 0.24
     # The balance reflex (docs/controller.md, "Balance"): both hips (the ankles taking it
     # back) + pitch_gain · (pitch − pitch_ref), pitch the sensed torso pitch (rad,
-    # nose-down positive). With the feet down, a hip that swings forward pitches the torso
-    # nose-down: a positive gain resists a sit-back. 0 = off, as for every genome before it.
+    # nose-down positive). The signs belong to the gait and were measured: the committed
+    # biped damps its rock with a negative rate gain alone (foot placement), where a hip
+    # torque argument would predict positive gains. 0 = off, as for every genome before it.
     pitch_gain: float = 0.0
     pitch_ref: float = 0.0
     # … + pitch_rate_gain · the pitch's rate (rad/s), low-passed over pitch_rate_s: the
@@ -342,9 +343,11 @@ class Controller:
         self._sides_fixed = False
         self._any_mirrored = False
         self._last_swing: np.ndarray | None = None  # (2, P), for the knee's lead
-        self._last_pitch: np.ndarray | None = None  # (P,), for the balance reflex's rate
-        self._pitch_rate = np.zeros(self.population)
+        # The balance reflex's rate filter: the last new reading (NaN: none yet), its
+        # tick, and the filtered rate, (P,) each.
+        self._last_pitch = np.full(self.population, np.nan)
         self._last_pitch_tick = np.zeros(self.population, dtype=np.int64)
+        self._pitch_rate = np.zeros(self.population)
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -474,18 +477,15 @@ class Controller:
         error = np.where(seen, pitch - c.pitch_ref, 0.0)
         change = c.pitch_gain * error
         if c.pitch_rate_gain:
-            if self._last_pitch is None:
-                self._last_pitch = np.where(seen, pitch, np.nan)
-                self._last_pitch_tick = np.full(self.population, self.ticks)
             # A reading equal to the last is a held sample (a camera slower than the tick,
             # skipped periods re-using one reading), not a body at rest: no new rate.
             new = seen & (pitch != self._last_pitch)
-            fresh = new & np.isfinite(self._last_pitch)
+            fresh = new & np.isfinite(self._last_pitch)  # the first reading: no rate yet
             # over the ticks since the last reading: after a gap, the rate, not the sum,
             # and the filter's step as long as the gap, so its time constant holds
             since = np.maximum(self.ticks - self._last_pitch_tick, 1) * c.dt
             alpha = since / (c.pitch_rate_s + since)
-            raw = np.where(fresh, (pitch - self._last_pitch) / since, self._pitch_rate)
+            raw = (pitch - self._last_pitch) / since
             self._pitch_rate += np.where(fresh, alpha * (raw - self._pitch_rate), 0.0)
             self._last_pitch = np.where(new, pitch, self._last_pitch)
             self._last_pitch_tick = np.where(new, self.ticks, self._last_pitch_tick)

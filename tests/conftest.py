@@ -54,3 +54,11 @@ def _sigint_as_a_terminal_gives_it() -> None:
 # process that cannot hear it. The child gets SIGINT's default before it starts, as from
 # a terminal, and Python then turns it into KeyboardInterrupt as usual.
 CTRL_C_ABLE = {"preexec_fn": _sigint_as_a_terminal_gives_it}
+
+
+def reap(proc) -> None:
+    """Kill a child a failed test left running, and collect it (no server or run outlives
+    its test)."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.communicate()

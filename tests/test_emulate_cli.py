@@ -10,7 +10,7 @@ import sys
 import dynamixel_sdk as sdk
 
 from calibration.record import Calibration
-from tests.conftest import CTRL_C_ABLE
+from tests.conftest import CTRL_C_ABLE, reap
 
 
 def start(*argv: str) -> tuple[subprocess.Popen, str]:
@@ -37,9 +37,7 @@ def test_emulate_serves_until_interrupted():
         try:
             _, err = proc.communicate(timeout=30)
         finally:
-            if proc.poll() is None:  # never leave a server behind a failed test
-                proc.kill()
-                proc.communicate()
+            reap(proc)
     assert proc.returncode == 0 and "served" in err and "Traceback" not in err
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from controller import genome as genome_io
-from tests.conftest import CTRL_C_ABLE, built, wait_until
+from tests.conftest import CTRL_C_ABLE, built, reap, wait_until
 from trex.cli import main
 
 SMALL = ["--population", "8", "--steps", "60", "--workers", "2"]
@@ -123,9 +123,7 @@ def test_ctrl_c_leaves_a_checkpoint_and_exits_cleanly(tmp_path):
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
     finally:
-        if proc.poll() is None:  # never leave a 1000-generation run behind a failed test
-            proc.kill()
-            proc.communicate()
+        reap(proc)
     assert proc.returncode == 130
     assert "interrupted" in err and "--resume" in err and "Traceback" not in err
     done = len(history(out))

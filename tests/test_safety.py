@@ -25,7 +25,7 @@ from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from hw.virtual.faults import FaultInjector, parse_faults
-from tests.conftest import wait_until
+from tests.conftest import reap, wait_until
 from trex.models import calibration_for_model
 from trex.run_folder import RunFolder
 
@@ -91,8 +91,7 @@ def test_a_signal_ends_deploy_with_torque_off_and_a_report(tmp_path, sig, name):
             proc.send_signal(sig)
             out, err = proc.communicate(timeout=30)
         finally:
-            if proc.poll() is None:
-                proc.kill()
+            reap(proc)
     assert proc.returncode == 0, err
     rep = json.loads(out.strip().splitlines()[-1])
     assert rep["outcome"] == "interrupted" and rep.get("signal") == name
@@ -111,8 +110,7 @@ def test_losing_the_port_mid_deploy_is_a_safe_stop_with_a_report(tmp_path):
         vbus.stop()  # the emulator is gone: its pty closes under the deploy
         out, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        reap(proc)
     assert proc.returncode == 3, err
     assert "Traceback" not in err
     rep = json.loads(out.strip().splitlines()[-1])

@@ -335,8 +335,8 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
                           f"is enabled")
     brain = adapt_brain(g.brain, g.scale, calib.rig_scale)
     warnings = blind_reflexes(brain, body)
-    for line in warnings:
-        if warn is not None:
+    if warn is not None:
+        for line in warnings:
             warn(line)
     model = "rig" if g.model == "rig" or body.startswith(("twin", "camera")) else g.model
     stance, start_body, built = standing_body(model, calib.rig_scale)
