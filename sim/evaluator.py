@@ -327,7 +327,9 @@ class _Lane:
             moved = np.hypot(*(now_xy[rows] - track[t % window, rows]).T)
             travel = np.hypot(*(now_xy[rows] - track[ring, rows]).T)
             track[ring] = now_xy
-            walking = np.isnan(arrival[rows]) & (travel > walking_travel)
+            # A body sliding or tumbling after a fall is not walking.
+            walking = (np.isnan(arrival[rows]) & np.isnan(fell_time[rows])
+                       & (travel > walking_travel))
             body_hit, tail_hit = contacts.add(sd_out[:n], rows, t, walking, moved)
             if by_contact:
                 touched[rows] = body_hit | (tail_hit & tail_falls)

@@ -18,11 +18,12 @@ from sim.contacts import GROUPS, ContactSummary
 
 ARRIVAL_M = 1.5
 FEET = ("left_foot", "right_foot")
-# The walk's figures count the ticks before arrival in which the torso had moved, over the
-# last WALKING_WINDOW_S, more than WALKING_M_S on average (full size; × √scale by Froude,
-# the window too): standing, at the goal or short of it, and the drop onto the feet at
-# reset are not walking. Over a window, not within the tick: a surging gait stops dead
-# within each step, and its hops go straight up (a per-tick test let those escape).
+# The walk's figures count the ticks before arrival and before a fall in which the torso
+# had moved, over the last WALKING_WINDOW_S, more than WALKING_M_S on average (full size;
+# × √scale by Froude, the window too): standing, at the goal or short of it, the drop onto
+# the feet at reset and a slide or tumble after a fall are not walking. Over a window, not
+# within the tick: a surging gait stops dead within each step, and its hops go straight up
+# (a per-tick test let those escape).
 WALKING_M_S = 0.1
 WALKING_WINDOW_S = 1.0
 
@@ -73,6 +74,7 @@ class GaitFigures(NamedTuple):
     # standing, the shuffles at the goal and the drop at reset. And each part's net
     # horizontal impulse while walking: over the whole episode a tail's push while walking
     # can hide behind its brake while standing, and the other way round.
+    walking_time_s: np.ndarray
     speed_walking_m_s: np.ndarray
     cadence_walking_steps_s: np.ndarray
     stride_length_walking_m: np.ndarray  # (P, 2)
@@ -106,6 +108,7 @@ class GaitFigures(NamedTuple):
             double_support_fraction=_ratio(c.double_support_ticks, c.walk_ticks),
             feet_off_fraction=_ratio(c.feet_off_ticks, c.walk_ticks),
             airborne_fraction=_ratio(c.airborne_ticks, c.walk_ticks),
+            walking_time_s=c.walk_ticks * CONTROL_DT,
             speed_walking_m_s=_ratio(c.walking_travel_m, c.walk_ticks * CONTROL_DT),
             cadence_walking_steps_s=_ratio(c.walking_touchdowns.sum(axis=1),
                                            c.walk_ticks * CONTROL_DT),

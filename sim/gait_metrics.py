@@ -62,9 +62,11 @@ def part_of(geom_name: str) -> str:
 
 
 def gait_metrics(built: BuiltModel, states: np.ndarray, sensordata: np.ndarray,
-                 targets: np.ndarray, state_spec: int) -> dict[str, Any]:
+                 targets: np.ndarray, state_spec: int,
+                 fell_time_s: float | None = None) -> dict[str, Any]:
     """The gait of one recorded episode: `states` (T + 1, nstate), `sensordata` (T + 1, n),
-    `targets` (T, nu), the actuator inputs of each tick."""
+    `targets` (T, nu), the actuator inputs of each tick; `fell_time_s`, when the evaluator
+    found it fallen (the walking figures end there)."""
     m = built.model
     d = mujoco.MjData(m)
     substeps = round(CONTROL_DT / m.opt.timestep)
@@ -149,12 +151,13 @@ def gait_metrics(built: BuiltModel, states: np.ndarray, sensordata: np.ndarray,
         return float(v) if math.isfinite(v) else None
 
     until = arrival_tick if arrival_tick is not None else ticks
-    # Walking: before arrival, and over the window ending with the tick the torso moved
-    # more than walking_window's travel (from the start, for the first window).
+    # Walking: before arrival and the fall, and over the window ending with the tick the
+    # torso moved more than walking_window's travel (from the start, for the first window).
     window, walking_travel = walking_window(built.scale)
     ref = np.maximum(0, np.arange(1, ticks + 1) - window)
     travel = np.hypot(*(torso[1: ticks + 1, :2] - torso[ref, :2]).T)
-    walking = (travel > walking_travel) & (np.arange(ticks) < until)
+    walk_end = until if fell_time_s is None else min(until, round(fell_time_s / CONTROL_DT))
+    walking = (travel > walking_travel) & (np.arange(ticks) < walk_end)
     on = loaded[walking]
     moved = np.hypot(*(torso[1: ticks + 1, :2] - torso[:ticks, :2]).T)
     walk_s = float(np.count_nonzero(walking)) * CONTROL_DT
@@ -199,6 +202,7 @@ def gait_metrics(built: BuiltModel, states: np.ndarray, sensordata: np.ndarray,
         "feet_off_fraction": fraction(~on.any(axis=1)),
         "airborne_fraction": fraction(~touching[walking]),
         "distance_m": distance,
+        "walking_time_s": walk_s,
         "speed_walking_m_s": walk_m / walk_s if walk_s else None,
         "cadence_walking_steps_s": float(walk_downs.sum()) / walk_s if walk_s else None,
         "stride_length_walking_m": {n: walk_m / int(t) if t else None

@@ -184,3 +184,24 @@ def test_the_walk_figures_count_only_the_ticks_the_body_walks():
     for figure in (g.speed_walking_m_s, g.cadence_walking_steps_s, g.stride_length_walking_m,
                    g.net_horizontal_impulse_walking_n_s):
         assert np.all(np.isnan(figure))
+
+
+def test_walking_ends_at_the_fall(tmp_path):
+    """A biped with its torso 1.9 × as heavy falls within seconds and slides on: the
+    walking figures stop at the fall (before, 13.5 of its 15 s counted as walking), and
+    the evaluator and the audit agree on that."""
+    import re
+
+    xml = tmp_path / "biped.xml"
+    assert main(["model", "--model", "biped", "--export", str(xml)]) == 0
+    text, n = re.subn(r'(<geom name="torso"[^>]*mass=")([\d.]+)',
+                      lambda m: m[1] + f"{float(m[2]) * 1.9:g}", xml.read_text())
+    assert n == 1
+    xml.write_text(text)
+    r = trex.replay("results/paper/biped/best.npz", model_file=xml, steps=900,
+                    audit=True).to_dict()
+    assert r["fell"] and r["fell_time_s"] < 10.0
+    g, a = r["gait"], r["gait_audit"]
+    assert 0 < g["walking_time_s"] <= r["fell_time_s"]
+    assert g["walking_time_s"] == pytest.approx(a["walking_time_s"])
+    assert g["speed_walking_m_s"] == pytest.approx(a["speed_walking_m_s"], rel=1e-3)

@@ -133,8 +133,9 @@ def replay(genome: str | os.PathLike[str], model: str | None = None, steps: int 
         from sim.evaluator import STATE_SPEC
         from sim.gait_metrics import gait_metrics
 
-        extra["gait_audit"] = gait_metrics(built, rec.states[:, 0], rec.sensordata[:, 0],
-                                     rec.targets[:, 0], STATE_SPEC)
+        extra["gait_audit"] = gait_metrics(
+            built, rec.states[:, 0], rec.sensordata[:, 0], rec.targets[:, 0], STATE_SPEC,
+            fell_time_s=values["fell_time_s"])
     return ReplayReport(values, str(genome), name, None if video is None else str(video),
                         frames, extra)
 
