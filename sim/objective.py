@@ -16,7 +16,7 @@ posture could earn, so the constraints come first and E ranks the gaits that mee
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -67,16 +67,29 @@ def shortfalls(r: EpisodeResult, scale: float, tail_may_touch: bool, walk: bool 
     return out
 
 
+def check_weights(overrides: Mapping[str, float]) -> None:
+    """Refuse an unknown shortfall or a weight that is not a number ≥ 0 (ValueError)."""
+    for name, w in overrides.items():
+        if name not in WEIGHTS:
+            raise ValueError(f"unknown shortfall {name!r}; known: {', '.join(WEIGHTS)}")
+        if isinstance(w, bool) or not isinstance(w, int | float) or not 0 <= w < 1e6:
+            raise ValueError(f"{name} must be a number in [0, 1e6), got {w!r}")
+
+
 def selection_score(r: EpisodeResult, objective: str, weights: tuple[float, float, float],
-                    steps: int, scale: float, tail_may_touch: bool) -> np.ndarray:
-    """The number the optimiser maximises, (P,)."""
+                    steps: int, scale: float, tail_may_touch: bool,
+                    shortfall_weights: Mapping[str, float] | None = None) -> np.ndarray:
+    """The number the optimiser maximises, (P,). `shortfall_weights` replaces some of
+    WEIGHTS (a run's `objective_weights`: e.g. slip = 10 makes missing the slip figure by
+    its own 0.1 cost K, as the peak and speed figures do)."""
     if objective == "paper":
         return r.fitness
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     k = (weights[1] + weights[2]) * steps
     missed = shortfalls(r, scale, tail_may_touch, walk=objective == "walk")
-    cost = sum(WEIGHTS[name] * v for name, v in missed.items())
+    w = {**WEIGHTS, **(shortfall_weights or {})}
+    cost = sum(w[name] * v for name, v in missed.items())
     return r.fitness - k * cost
 
 
@@ -105,14 +118,15 @@ def aggregate(per_episode: np.ndarray, k: int, how: str = "mean") -> np.ndarray:
 
 
 def scores(ev: PopulationEvaluator, genomes: np.ndarray, objective: str,
-           worlds: Sequence[World] | None = None, how: str = "mean"
+           worlds: Sequence[World] | None = None, how: str = "mean",
+           shortfall_weights: Mapping[str, float] | None = None
            ) -> tuple[np.ndarray, int]:
     """(selection scores, physics steps) of `genomes` on one evaluator; with `worlds`,
     each genome's score aggregated over them (`aggregate`)."""
     r = ev.evaluate(genomes, worlds)
     m = ev.built.morphology
     per = selection_score(r, objective, m.fitness_weights, ev.episode.steps, ev.built.scale,
-                          m.tail_may_touch)
+                          m.tail_may_touch, shortfall_weights)
     return (aggregate(per, len(worlds), how) if worlds else per), r.physics_steps
 
 

@@ -110,3 +110,32 @@ def test_the_step_check_keeps_the_lower_score_of_the_best_fifth():
     assert asked == [[9.0, 8.0]] and steps == 7
     assert out[9] == 5.0 and out[8] == 8.0  # the lower of the two scores
     np.testing.assert_array_equal(out[:8], score[:8])
+
+
+def test_a_runs_objective_weights_replace_the_default_ones(result):
+    """objective_weights = {slip = 10}: missing the slip figure by its own 0.1 costs K."""
+    met = _met(result)
+    n = len(met.fitness)
+    worse = met._replace(gait=met.gait._replace(
+        foot_slip_per_distance=np.full(n, 2 * SLIP_PER_DISTANCE)))
+    k = (1 + 2) * 120
+    default = met.fitness - selection_score(worse, "gait", (1, 1, 2), 120, 1.0, True)
+    heavier = met.fitness - selection_score(worse, "gait", (1, 1, 2), 120, 1.0, True,
+                                            {"slip": 10.0})
+    np.testing.assert_allclose(default, 0.1 * k)
+    np.testing.assert_allclose(heavier, 1.0 * k)
+
+
+@pytest.mark.parametrize("weights, objective, needle", [
+    ({"slipp": 1.0}, "gait", "unknown shortfall 'slipp'"),
+    ({"slip": -1.0}, "walk", "slip must be a number in [0, 1e6)"),
+    ({"slip": "a lot"}, "gait", "slip must be a number"),
+    ({"slip": 10.0}, "paper", "objective paper has none"),
+])
+def test_bad_objective_weights_are_refused_by_name(weights, objective, needle):
+    from controller.errors import ConfigError
+    from trex.run_config import config_from_dict
+
+    with pytest.raises(ConfigError, match="objective_weights") as e:
+        config_from_dict({"objective": objective, "objective_weights": weights}, "run.toml")
+    assert needle in str(e.value)

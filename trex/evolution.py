@@ -296,7 +296,8 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
 
         remote = RayEvaluation(cfg.model, cfg.scale, cfg.brain, cfg.steps, cfg.early_stop,
                                fall_rule=cfg.fall_rule, objective=cfg.objective,
-                               address=address, aggregate=cfg.scenario_aggregate)
+                               address=address, aggregate=cfg.scenario_aggregate,
+                               shortfall_weights=cfg.objective_weights)
 
         def on_ray(genomes: np.ndarray, generation: int, factor: int = 1
                    ) -> tuple[np.ndarray, int]:
@@ -328,7 +329,8 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
             worlds = build_worlds(built.morphology, drawn(generation), built.scale,
                                   built.spec.modelname, cfg.steps, substeps_factor=1 + which
                                   ) if over_scenarios else None
-            return scores(evs[which], genomes, cfg.objective, worlds, cfg.scenario_aggregate)
+            return scores(evs[which], genomes, cfg.objective, worlds, cfg.scenario_aggregate,
+                          cfg.objective_weights)
 
         def first(genomes: np.ndarray, generation: int) -> tuple[np.ndarray, int]:
             return local(0, genomes, generation)

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 from controller.brain import BrainConfig, brain_from_dict, brain_to_dict
 from controller.errors import ConfigError, FileFormatError, TrexError
 from controller.evolution.ga import GaConfig
-from sim.objective import OBJECTIVES
+from sim.objective import OBJECTIVES, check_weights
 
 try:
     import tomllib
@@ -23,9 +23,9 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 IDENTITY = ("model", "scale", "optimizer", "population", "steps", "seed", "early_stop",
-            "fall_rule", "objective", "step_check", "servo_params", "scenarios",
-            "scenarios_per_genome", "scenario_aggregate", "init_genome", "init_spread", "ga",
-            "brain")
+            "fall_rule", "objective", "objective_weights", "step_check", "servo_params",
+            "scenarios", "scenarios_per_genome", "scenario_aggregate", "init_genome",
+            "init_spread", "ga", "brain")
 
 
 @dataclass
@@ -41,6 +41,8 @@ class RunConfig:
     early_stop: bool = False
     fall_rule: str = "contact"  # or "height" (sim/evaluator.py EpisodeSpec)
     objective: str = "paper"  # or "gait", "walk" (sim/objective.py)
+    # gait/walk: some shortfalls' weights instead of sim/objective.py WEIGHTS, by name
+    objective_weights: dict = field(default_factory=dict)
     step_check: bool = False  # the best 20 % scored again at half the timestep, min kept
     servo_params: str | None = None  # model rig: its servos from this parameter file
     # Evolution over scenarios (issue 15): every genome of a generation faces the same
@@ -112,7 +114,8 @@ LIMITS = (("population", 4, 100_000), ("generations", 1, 1_000_000),
 def _field_types() -> dict[str, type]:
     return {"model": str, "scale": float, "optimizer": str, "population": int,
             "generations": int, "steps": int, "seed": int, "workers": int,
-            "early_stop": bool, "fall_rule": str, "objective": str, "step_check": bool,
+            "early_stop": bool, "fall_rule": str, "objective": str,
+            "objective_weights": dict, "step_check": bool,
             "servo_params": str, "scenarios": str, "scenarios_per_genome": int,
             "scenario_aggregate": str, "init_genome": str, "init_spread": float,
             "backend": str, "ga": dict,
@@ -160,6 +163,13 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     if d["objective"] not in OBJECTIVES:
         raise ConfigError(f"{at}objective must be one of {', '.join(OBJECTIVES)}, got "
                           f"{d['objective']!r}")
+    try:
+        check_weights(d["objective_weights"])
+    except ValueError as e:
+        raise ConfigError(f"{at}objective_weights: {e}") from None
+    if d["objective_weights"] and d["objective"] == "paper":
+        raise ConfigError(f"{at}objective_weights weigh the gait's shortfalls; objective "
+                          f"paper has none (use gait or walk)")
     if d["servo_params"] is not None and d["model"] != "rig":
         raise ConfigError(f"{at}servo_params sets the rig's servos; model is {d['model']!r}")
     if d["servo_params"] is not None and d["backend"] == "ray":
