@@ -8,7 +8,9 @@ speed of the foot's material under its load, as sim/contacts.py defines it) by t
 of the stance it happens in (tenths, touchdown to lift-off) and by how much of the body's
 weight the foot carries then. It also gives the sole's horizontal speed in the tick before
 each touchdown: a foot that lands still slips little however hard it is loaded; a foot
-that lands moving skids until friction stops it.
+that lands moving skids until friction stops it. And the share of the slip in ticks whose
+traction is below half the ground's friction coefficient: Coulomb friction would hold the
+foot there, so that part is the creep of MuJoCo's soft friction constraint.
 
 Sampled once a tick rather than every substep, the total agrees with the evaluator's
 slip ÷ distance to about 0.01 on the committed gaits (both are printed).
@@ -39,9 +41,14 @@ class SlipAudit(NamedTuple):
     touchdown_speed_m_s: float  # median sole speed in the tick before loading
     body_speed_m_s: float
     traction_p90: float  # |F tangential| / F normal, 90th percentile over loaded ticks
+    # the slip in loaded ticks whose traction is below half the ground's friction
+    # coefficient: no Coulomb sliding there, the soft friction constraint's creep
+    creep_fraction: float
 
 
 def audit(path: str) -> SlipAudit:
+    import mujoco
+
     from controller.brain import CONTROL_DT
     from sim.builder import build_spec
     from sim.contacts import LOADED_BW, body_weight_n, material_velocity
@@ -62,6 +69,9 @@ def audit(path: str) -> SlipAudit:
     weight = body_weight_n(built.model)
     by_phase, by_load = np.zeros(DECILES), np.zeros(len(LOAD_EDGES_BW) - 1)
     landing, traction = [], []
+    mu = float(built.model.geom_friction[
+        mujoco.mj_name2id(built.model, mujoco.mjtObj.mjOBJ_GEOM, "ground"), 0])
+    creep = 0.0
     for side in ("left", "right"):
         c = sd[:, sl[f"contact_{side}_foot"]]  # found, force (world), load centroid
         force, centroid = c[:, 1:4], c[:, 4:7]
@@ -81,7 +91,9 @@ def audit(path: str) -> SlipAudit:
         for k in range(len(by_load)):
             band = loaded & (bw >= LOAD_EDGES_BW[k]) & (bw < LOAD_EDGES_BW[k + 1])
             by_load[k] += float((speed[band] * CONTROL_DT).sum())
-        traction.append(np.hypot(force[loaded, 0], force[loaded, 1]) / force[loaded, 2])
+        ratio = np.hypot(force[:, 0], force[:, 1]) / np.maximum(force[:, 2], 1e-9)
+        traction.append(ratio[loaded])
+        creep += float((speed[loaded & (ratio < 0.5 * mu)] * CONTROL_DT).sum())
     torso = sd[:, sl["torso_pos"]][:, :2]
     distance = float(np.hypot(*(torso[-1] - torso[0])))
     total = float(by_phase.sum())
@@ -90,7 +102,8 @@ def audit(path: str) -> SlipAudit:
                      by_phase / total, by_load / by_load.sum(),
                      float(np.median(landing)) if landing else float("nan"),
                      distance / (g.steps * CONTROL_DT),
-                     float(np.percentile(np.concatenate(traction), 90)))
+                     float(np.percentile(np.concatenate(traction), 90)),
+                     creep / float(by_load.sum()) if by_load.sum() else float("nan"))
 
 
 def main() -> None:
@@ -103,7 +116,7 @@ def main() -> None:
     head = ["genome", "slip ÷ distance (ticks / evaluator)",
             "slip in the first / last tenth of stance (%)", "slip by load, BW "
             + ", ".join(loads) + " (%)", "sole speed before touchdown / body speed (m/s)",
-            "traction p90"]
+            "traction p90", "slip below half the friction cone (%)"]
     rows = []
     for path in args.genomes:
         a = audit(path)
@@ -111,7 +124,7 @@ def main() -> None:
                      f"{100 * a.by_phase[0]:.0f} / {100 * a.by_phase[-1]:.0f}",
                      " / ".join(f"{100 * x:.0f}" for x in a.by_load),
                      f"{a.touchdown_speed_m_s:.2f} / {a.body_speed_m_s:.2f}",
-                     f"{a.traction_p90:.2f}"])
+                     f"{a.traction_p90:.2f}", f"{100 * a.creep_fraction:.0f}"])
     if args.markdown:
         print("| " + " | ".join(head) + " |")
         print("|" + "---|" * len(head))

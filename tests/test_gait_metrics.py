@@ -56,7 +56,7 @@ def test_the_evaluator_figures_equal_the_contact_by_contact_audit(tail):
     for key in ("cadence_steps_s", "peak_ground_force_bw", "deepest_penetration_m",
                 "foot_slip_per_distance", "mean_speed_m_s", "speed_until_arrival_m_s",
                 "double_support_fraction", "feet_off_fraction", "airborne_fraction",
-                "speed_walking_m_s", "cadence_walking_steps_s"):
+                "speed_walking_m_s", "cadence_walking_steps_s", "walking_time_s"):
         assert g[key] == pytest.approx(a[key], rel=1e-3), key
     # Work per substep (evaluator) against per tick (audit): close, not equal.
     assert g["mechanical_cost_of_transport"] == pytest.approx(
