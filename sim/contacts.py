@@ -59,8 +59,8 @@ class ContactSummary(NamedTuple):
     loaded_ticks: np.ndarray  # (P, 2) int: ticks each foot carried weight
     deepest_penetration_m: np.ndarray  # (P,)
     positive_work_j: np.ndarray  # (P,) actuators' positive mechanical work
-    # While walking: the ticks before arrival after which the torso had moved over the
-    # last second (sim/gait.py, walking_window):
+    # While walking: the ticks before arrival and the fall after which the torso had moved
+    # over the last second (sim/gait.py, walking_window):
     walk_ticks: np.ndarray  # (P,) int
     loaded_walking_ticks: np.ndarray  # (P, 2) int: of those, each foot's loaded ones
     double_support_ticks: np.ndarray  # (P,) int: of those, both feet loaded
