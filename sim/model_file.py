@@ -10,6 +10,7 @@ one message naming everything missing.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -38,9 +39,10 @@ def required_sensors(names: tuple[str, ...]) -> list[str]:
     return list(expected_sensors(names))
 
 
-def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale: float
-                    ) -> BuiltModel:
-    """Compile `path`; the band and fitness weights come from `morphology` at `scale`."""
+def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale: float,
+                    edit: Callable[[mujoco.MjSpec], None] | None = None) -> BuiltModel:
+    """Compile `path`; the band and fitness weights come from `morphology` at `scale`.
+    `edit` changes the parsed file before it is compiled (a scenario: sim/file_scenario.py)."""
     where = str(path)
     if not where:
         raise FileFormatError("model_file '': give an MJCF file name")
@@ -52,6 +54,8 @@ def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale:
         raise FileFormatError(f"{where}: not a regular file")
     try:
         spec = mujoco.MjSpec.from_file(where)
+        if edit is not None:
+            edit(spec)
         model = spec.compile()
     except (ValueError, RuntimeError, OSError, UnicodeDecodeError) as e:
         first = " ".join(str(e).split())[:200]

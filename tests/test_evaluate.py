@@ -137,3 +137,82 @@ def test_a_right_turn_is_the_mirror_image_of_the_left_turn_in_the_physics():
     plain = dataclasses.replace(g.brain, mirror_right_turns=False)
     _, (_, plain_right) = episodes_on(built, g.vector, plain, 300, turns, 1)
     assert abs(plain_right["fitness"] - left["fitness"]) > 1.0  # without it, not a mirror
+
+
+SCENARIO_FILE = """
+[[scenario]]
+bearing_deg = 30.0
+distance_m = 12.0
+
+[[scenario]]
+actuator_scale = 0.85
+damping_scale = 1.2
+
+[[scenario]]
+joint_friction = 0.02
+ground_friction = 0.6
+
+[[scenario]]
+"""
+
+
+def test_evaluate_on_a_model_file_applies_each_scenario_to_the_file(tmp_path, capsys):
+    """The exported built-in model as a user's file: destination, actuators, damping,
+    joint and ground friction scenarios run as on the built-in model (1.5 s; the file's
+    six-digit numbers are the only difference), and the JSON names the file."""
+    xml, scen = tmp_path / "tail.xml", tmp_path / "s.toml"
+    assert main(["model", "--model", "tail", "--export", str(xml)]) == 0
+    scen.write_text(SCENARIO_FILE)
+    capsys.readouterr()
+    runs = []
+    for extra in ([], ["--model-file", str(xml)]):
+        assert main(["evaluate", "results/tail/best.npz", "--scenarios", str(scen),
+                     "--steps", "90", "--json", *extra]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    built_in, on_file = runs
+    assert built_in["model_file"] is None and on_file["model_file"] == str(xml)
+    for a, b in zip(built_in["rows"], on_file["rows"], strict=True):
+        assert b["final_eye_distance_m"] == pytest.approx(a["final_eye_distance_m"], abs=1e-3)
+        assert b["fitness"] == pytest.approx(a["fitness"], rel=1e-5)
+    # The scenarios did something: the 30° goal is nearer and off the axis.
+    assert built_in["rows"][0]["final_eye_distance_m"] < built_in["rows"][3][
+        "final_eye_distance_m"] - 1.0
+
+
+def test_a_file_scenario_scales_the_files_own_masses_by_part(tmp_path):
+    import mujoco
+
+    from sim.file_scenario import apply_to_spec
+    from sim.variants import morphology
+
+    xml = tmp_path / "anatomical.xml"
+    assert main(["model", "--model", "anatomical", "--export", str(xml)]) == 0
+    base = mujoco.MjSpec.from_file(str(xml)).compile()
+    spec = mujoco.MjSpec.from_file(str(xml))
+    apply_to_spec(spec, Scenario(torso_mass_scale=1.2, tail_mass_scale=0.5,
+                                 leg_mass_scale=2.0), morphology("anatomical"))
+    m = spec.compile()
+
+    def mass_of_body_holding(model, geom: str) -> float:
+        return float(model.body_mass[model.geom(geom).bodyid[0]])
+
+    # (the foot's body holds the metatarsus and the toe, both leg)
+    for geom, k in (("tail_1", 0.5), ("left_toe", 2.0), ("right_thigh", 2.0),
+                    ("skull", 1.0)):
+        assert mass_of_body_holding(m, geom) == pytest.approx(
+            k * mass_of_body_holding(base, geom)), geom
+    torso = m.body("torso").id  # the torso's capsule × 1.2, the neck on the same body not
+    gained = float(m.body_mass[torso] - base.body_mass[torso])
+    spec0 = mujoco.MjSpec.from_file(str(xml))
+    capsule = next(g.mass for g in spec0.geoms if g.name == "torso")
+    assert gained == pytest.approx(0.2 * capsule)
+
+
+def test_evaluate_refuses_a_bad_model_file_in_one_line(tmp_path, capsys):
+    assert main(["evaluate", "results/tail/best.npz", "--model-file",
+                 str(tmp_path / "none.xml")]) == 2
+    err = capsys.readouterr().err
+    assert "no such MJCF file" in err and err.count("\n") == 1
+    assert main(["evaluate", "results/robust/rig/best.npz", "--model-file",
+                 str(tmp_path / "none.xml"), "--servo-params", "x.json"]) == 2
+    assert "no model_file" in capsys.readouterr().err

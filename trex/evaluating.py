@@ -40,6 +40,7 @@ class EvaluationReport:
     median_arrival_s: float | None
     rows: list[dict[str, Any]] = field(default_factory=list)
     steps: int | None = None  # each episode's ticks
+    model_file: str | None = None  # the user's MJCF it ran on, if not the built-in model
 
     def to_dict(self) -> dict[str, Any]:
         return {"genome": self.genome, "model": self.model, "scenarios": self.scenarios,
@@ -47,6 +48,7 @@ class EvaluationReport:
                 "success_rate": self.success_rate,
                 "success_interval_95": list(self.success_interval_95),
                 "median_arrival_s": self.median_arrival_s, "steps": self.steps,
+                "model_file": self.model_file,
                 "by_side": self.by_side(), "rows": self.rows}
 
     def by_side(self) -> dict[str, dict[str, int]]:
@@ -109,12 +111,15 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
              scenarios_spec: str = "paper", episodes: int = 100, seed: int = 0,
              workers: int = 2, servo_params: str | os.PathLike[str] | None = None,
              plot: str | os.PathLike[str] | None = None,
-             steps: int | None = None) -> EvaluationReport:
+             steps: int | None = None,
+             model_file: str | os.PathLike[str] | None = None) -> EvaluationReport:
     """Run `genome` on `episodes` scenarios of `scenarios_spec` (a set name or a TOML file)
     drawn with `seed`; the success rate and one row per scenario. `servo_params` (a rig
     genome): the rig's servos from that parameter file. `plot`: a PNG of the first 20
     episodes' paths seen from above (trex/path_plot.py). `steps`: each episode's length in
-    ticks (default: the genome's own, the episode it was evolved on)."""
+    ticks (default: the genome's own, the episode it was evolved on). `model_file`: a user's
+    MJCF (as `trex model --export` writes it) instead of the built-in model, each scenario
+    applied to the file's own numbers (sim/file_scenario.py)."""
     from sim.builder import build_spec
     from sim.variants import morphology
 
@@ -138,6 +143,8 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
                           f"{MAX_RECORDED_STEPS}, got {steps!r}")
     if plot is not None and not str(plot).lower().endswith(".png"):
         raise ConfigError(f"plot {plot}: give a .png file name")
+    if model_file is not None and servo_params is not None:
+        raise ConfigError("servo_params sets the rig's servos: a rig genome, no model_file")
     chosen = scenarios(scenarios_spec, episodes, seed, "evaluate")
     base = morphology(name)
     if servo_params is not None:
@@ -147,24 +154,37 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
             raise ConfigError(f"servo_params sets the rig's servos; the genome is for {name!r}")
         servo_model, params = read_parameters(servo_params)
         base = base.with_changes(servo=rig_actuator(servo_model, params))
-    built = build_spec(base, scale=g.scale, name=name)
     if steps is not None:
         g = replace(g, steps=steps)
-    worlds, rows = episodes_on(built, g.vector, g.brain, g.steps, chosen, workers)
+    if model_file is not None:
+        from sim.file_scenario import file_worlds
+        from sim.model_file import load_model_file
+
+        built = load_model_file(model_file, base, g.scale)
+        worlds = file_worlds(model_file, base, g.scale, chosen, g.steps)
+    else:
+        built = build_spec(base, scale=g.scale, name=name)
+        worlds = None
+    worlds, rows = episodes_on(built, g.vector, g.brain, g.steps, chosen, workers, worlds)
     if plot is not None:
         _plot(built, g, worlds, rows, f"{name}: {scenarios_spec} scenarios, seed {seed}", plot,
               workers)
-    return summarise(str(genome), name, scenarios_spec, seed, rows, g.steps)
+    report = summarise(str(genome), name, scenarios_spec, seed, rows, g.steps)
+    return report if model_file is None else replace(report, model_file=str(model_file))
 
 
 def episodes_on(built, vector: np.ndarray, brain, steps: int, chosen: list[Scenario],
-                workers: int = 2) -> tuple[list, list[dict[str, Any]]]:
-    """One genome (`vector`, driven by `brain`) on each scenario, on `built`'s body plan:
-    the worlds and one row per scenario (its parameters, figures and success)."""
+                workers: int = 2, worlds: list | None = None
+                ) -> tuple[list, list[dict[str, Any]]]:
+    """One genome (`vector`, driven by `brain`) on each scenario, on `built`'s body plan
+    (or on `worlds`, the scenarios already built): the worlds and one row per scenario (its
+    parameters, figures and success)."""
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from sim.scenario import build_worlds
 
-    worlds = build_worlds(built.morphology, chosen, built.scale, built.spec.modelname, steps)
+    if worlds is None:
+        worlds = build_worlds(built.morphology, chosen, built.scale, built.spec.modelname,
+                              steps)
     with PopulationEvaluator(built, brain, EpisodeSpec(steps=steps), workers) as ev:
         r = ev.evaluate(np.asarray(vector)[None], worlds)
     return worlds, _rows(r, steps, built.scale, chosen)

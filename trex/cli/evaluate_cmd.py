@@ -7,13 +7,17 @@ import json
 
 FLAGS = {"episodes": "--episodes", "seed": "--seed", "workers": "--workers",
          "scenarios": "--scenarios", "model": "--model", "servo_params": "--servo-params",
-         "plot": "--plot", "steps": "--steps"}
+         "plot": "--plot", "steps": "--steps", "model_file": "--model-file"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="success rate of a genome on held-out scenarios")
     p.add_argument("genome", help="a genome file (.npz)")
     p.add_argument("--model", help="variant (default: the genome's own)")
+    p.add_argument("--model-file", metavar="FILE.xml",
+                   help="evaluate on this MJCF (as 'trex model --export' writes it), each "
+                        "scenario applied to the file's own masses, actuators, ground and "
+                        "destination")
     p.add_argument("--scenarios", default="paper",
                    help="paper (default), goals, robust, or a TOML file of [[scenario]] tables")
     p.add_argument("--episodes", type=int, default=100,
@@ -36,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
 
     r = evaluate(args.genome, model=args.model, scenarios_spec=args.scenarios,
                  episodes=args.episodes, seed=args.seed, workers=args.workers,
-                 servo_params=args.servo_params, plot=args.plot, steps=args.steps)
+                 servo_params=args.servo_params, plot=args.plot, steps=args.steps,
+                 model_file=args.model_file)
     if args.json:
         print(json.dumps(r.to_dict()))
         return 0
