@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 
+import trex
 from controller import genome as genome_io
 from tests.conftest import CTRL_C_ABLE, built, reap, wait_until
 from trex.cli import main
@@ -210,3 +211,24 @@ def test_replay_renders_headless_without_mujoco_gl_set(tmp_path):
                        env=env, timeout=120)
     assert r.returncode == 0, r.stderr
     assert gif.read_bytes()[:3] == b"GIF"
+
+
+def test_objective_weights_from_flags_land_in_the_run_config(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["evolve", *SMALL, "--generations", "1", "--objective", "gait",
+                 "--objective-weight", "slip=10", "--objective-weight", "peak=5",
+                 "--out", str(out)]) == 0
+    cfg = trex.config_from_dict(trex.load_config(out / "config.toml"))
+    assert cfg.objective_weights == {"slip": 10.0, "peak": 5.0}
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--objective", "gait", "--objective-weight", "slip"], "give NAME=NUMBER"),
+    (["--objective", "gait", "--objective-weight", "grip=2"], "unknown shortfall 'grip'"),
+    (["--objective-weight", "slip=2"], "objective paper has none"),
+])
+def test_bad_objective_weights_exit_2_in_one_line(tmp_path, capsys, argv, needle):
+    assert main(["evolve", *SMALL, "--generations", "1", *argv,
+                 "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err

@@ -241,11 +241,13 @@ def load_config(path: str | os.PathLike[str]) -> dict:
 
 
 def merge_settings(*layers: dict) -> dict:
-    """Later layers override earlier ones; the `ga` and `brain` tables merge key by key."""
+    """Later layers override earlier ones; the `ga`, `brain` and `objective_weights` tables
+    merge key by key."""
     out: dict = {}
     for layer in layers:
         for k, v in layer.items():
-            if k in ("ga", "brain") and isinstance(v, dict) and isinstance(out.get(k), dict):
+            if k in ("ga", "brain", "objective_weights") and isinstance(v, dict) \
+                    and isinstance(out.get(k), dict):
                 out[k] = {**out[k], **v}
             else:
                 out[k] = v

@@ -19,7 +19,7 @@ FLAGS = {"population": "--population", "generations": "--generations", "steps": 
          "servo_params": "--servo-params", "scenarios": "--scenarios",
          "scenarios_per_genome": "--scenarios-per-genome",
          "scenario_aggregate": "--scenario-aggregate", "init_genome": "--init",
-         "init_spread": "--init-spread"}
+         "init_spread": "--init-spread", "objective_weights": "--objective-weight"}
 OVERRIDES = ("model", "population", "generations", "steps", "seed", "workers", "optimizer",
              "early_stop", "fall_rule", "objective", "step_check", "servo_params", "backend",
              "scenarios", "scenarios_per_genome", "scenario_aggregate", "init_genome",
@@ -56,6 +56,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "the gait misses slip, load, speed and support figures; walk: gait "
                         "and a walk's duty factor (≥ 0.55 a foot), always a foot down, "
                         "while walking (docs/evolution.md)")
+    p.add_argument("--objective-weight", action="append", metavar="NAME=W",
+                   help="with gait or walk: weigh one shortfall (slip, peak, speed, legs, "
+                        "tail_share, tail_push, duty, feet_off) by W instead of its default; "
+                        "repeatable (docs/evolution.md, 'What is selected')")
     p.add_argument("--step-check", action="store_true", default=None,
                    help="score the best 20 %% again at half the physics timestep and keep "
                         "the lower score (outcomes that belong to the step lose)")
@@ -116,7 +120,22 @@ def settings(args: argparse.Namespace) -> tuple[bool, dict]:
     layers = [base, {"workers": workers()} if "workers" not in base else {}, flags]
     if ga:
         layers.append({"ga": ga})
+    if args.objective_weight:
+        layers.append({"objective_weights": dict(_weight(a) for a in args.objective_weight)})
     return quick, merge_settings(*layers)
+
+
+def _weight(arg: str) -> tuple[str, float]:
+    from controller.errors import ConfigError
+
+    name, eq, value = arg.partition("=")
+    try:
+        if not eq:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise ConfigError(f"--objective-weight {arg!r}: give NAME=NUMBER, e.g. slip=10"
+                          ) from None
 
 
 def run(args: argparse.Namespace) -> int:
