@@ -11,9 +11,10 @@ says, part by part, before it is compiled:
   joints' × damping_scale; each leg joint's dry friction gains joint_friction × its
   (scaled) torque limit;
 - the ground's sliding friction × ground_friction ÷ the model's nominal;
-- the destination: the file's own, turned by the bearing about the start and moved along
-  its line to distance_m ÷ the nominal 15 m of it (× scale). The `paper` scenario is the
-  file as it is.
+- the destination: the file's own, turned by the bearing about the start (the stand
+  keyframe's root over the origin, as the export writes it; a file that moves it is
+  refused) and moved along its line to distance_m ÷ the nominal 15 m of it. The `paper`
+  scenario is the file as it is.
 Noise, delay, start and pushes act around the model (sim/scenario.py, `World.of`).
 """
 
@@ -25,7 +26,8 @@ import os
 import mujoco
 import numpy as np
 
-from sim.builder import DESTINATION_SITE, BuiltModel, joint_names
+from controller.errors import ConfigError
+from sim.builder import DESTINATION_SITE, STAND_KEY, BuiltModel, joint_names
 from sim.model_file import load_model_file
 from sim.morphology import Morphology
 from sim.scenario import Scenario, World
@@ -80,10 +82,18 @@ def apply_to_spec(spec: mujoco.MjSpec, s: Scenario, morph: Morphology) -> None:
 
 def file_worlds(path: str | os.PathLike[str], morph: Morphology, scale: float,
                 scenarios: list[Scenario], steps: int) -> list[World]:
-    """Each scenario's world on the file (`path`, already checked by load_model_file)."""
+    """Each scenario's world on the file (`path`, already checked by load_model_file).
+    The start must be where the export puts it, the stand keyframe's root over the origin:
+    the bearing turns the destination about it, and the start heading and the goal's side
+    are judged from there."""
     out = []
     for s in scenarios:
         built: BuiltModel = load_model_file(path, morph, scale,
                                             edit=lambda spec, s=s: apply_to_spec(spec, s, morph))
+        x, y = built.model.key(STAND_KEY).qpos[:2]
+        if math.hypot(x, y) > 1e-6 * scale:
+            raise ConfigError(f"{path}: its {STAND_KEY} keyframe starts the animal at x {x:g}, "
+                              f"y {y:g}; scenarios turn the destination about the origin: "
+                              f"keep the start at 0 0 and move the destination site instead")
         out.append(World.of(built, s, steps))
     return out

@@ -83,6 +83,11 @@ def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale:
                           f"FILE.xml')")
     wrong = [f"joint {n} is not a hinge" for n in names
              if model.joint(n).type != mujoco.mjtJoint.mjJNT_HINGE]
+    # The controller writes ctrl in the leg joints' order and nothing else.
+    actuators = [model.actuator(i).name for i in range(model.nu)]
+    if actuators != list(names):
+        wrong.append(f"its actuators are {', '.join(actuators)}; the controller drives "
+                     f"exactly {', '.join(names)}, in that order")
     for sensor, (kind, dim) in expected_sensors(names).items():
         s = model.sensor(sensor)
         if s.type != kind or s.dim != dim:

@@ -172,7 +172,7 @@ def test_evaluate_on_a_model_file_applies_each_scenario_to_the_file(tmp_path, ca
     built_in, on_file = runs
     assert built_in["model_file"] is None and on_file["model_file"] == str(xml)
     for a, b in zip(built_in["rows"], on_file["rows"], strict=True):
-        assert b["final_eye_distance_m"] == pytest.approx(a["final_eye_distance_m"], abs=1e-3)
+        assert b["final_eye_distance_m"] == pytest.approx(a["final_eye_distance_m"], abs=1e-4)
         assert b["fitness"] == pytest.approx(a["fitness"], rel=1e-5)
     # The scenarios did something: the 30° goal is nearer and off the axis.
     assert built_in["rows"][0]["final_eye_distance_m"] < built_in["rows"][3][
@@ -216,3 +216,25 @@ def test_evaluate_refuses_a_bad_model_file_in_one_line(tmp_path, capsys):
     assert main(["evaluate", "results/robust/rig/best.npz", "--model-file",
                  str(tmp_path / "none.xml"), "--servo-params", "x.json"]) == 2
     assert "no model_file" in capsys.readouterr().err
+
+
+def test_a_model_file_whose_actuators_or_start_moved_is_refused(tmp_path, capsys):
+    import re
+
+    xml = tmp_path / "tail.xml"
+    assert main(["model", "--model", "tail", "--export", str(xml)]) == 0
+    text = xml.read_text()
+    extra = tmp_path / "extra.xml"  # a seventh actuator, on the tail
+    extra.write_text(text.replace("</actuator>",
+                                  '<motor name="tail_motor" joint="tail_1_pitch"/></actuator>'))
+    moved = tmp_path / "moved.xml"  # the whole animal 2 m to the left at the start
+    key = re.search(r'<key name="stand" qpos="(\S+) (\S+) ', text)
+    assert key is not None
+    moved.write_text(text.replace(key.group(0), f'<key name="stand" qpos="{key[1]} 2 '))
+    capsys.readouterr()
+    assert main(["evaluate", "results/tail/best.npz", "--model-file", str(extra)]) == 2
+    err = capsys.readouterr().err
+    assert "the controller drives exactly left_hip" in err and err.count("\n") == 1
+    assert main(["evaluate", "results/tail/best.npz", "--model-file", str(moved)]) == 2
+    err = capsys.readouterr().err
+    assert "keep the start at 0 0" in err and err.count("\n") == 1
