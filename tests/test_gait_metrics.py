@@ -159,8 +159,9 @@ def test_the_contact_fall_rule_is_the_first_touch_of_head_neck_torso_or_tail():
 def test_the_walk_figures_count_only_the_ticks_the_body_walks():
     """Standing (every neuron's drive gated off by a 100 m arrival radius) is not walking:
     of 240 ticks only the settling after reset counts, where the same genomes with the
-    drive on walk nearly the whole time. A body that never walks has no walk figures."""
-    from controller.brain import BrainConfig
+    drive on walk nearly the whole time until they fall (walking ends at a fall). A body
+    that never walks has no walk figures."""
+    from controller.brain import CONTROL_DT, BrainConfig
     from controller.genome import N_GENES
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from tests.conftest import built
@@ -170,7 +171,11 @@ def test_the_walk_figures_count_only_the_ticks_the_body_walks():
     for name, brain in (("on", BrainConfig()), ("gated", BrainConfig(stop_radius_m=100.0))):
         with PopulationEvaluator(built("tail"), brain, EpisodeSpec(steps=240)) as ev:
             walked[name] = ev.evaluate(genomes)
-    assert np.all(walked["on"].contacts.walk_ticks > 0.9 * 240)
+    on = walked["on"]
+    until = np.where(on.fell, np.nan_to_num(on.fell_time_s) / CONTROL_DT, 240)
+    assert np.all(until > 120)  # each walked at least 2 s before any fall
+    assert np.all(on.contacts.walk_ticks > 0.9 * until)
+    assert np.all(on.contacts.walk_ticks <= until)
     assert np.all(walked["gated"].contacts.walk_ticks < 0.35 * 240)
     from sim.gait import GaitFigures
 
