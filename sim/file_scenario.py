@@ -20,6 +20,7 @@ Noise, delay, start and pushes act around the model (sim/scenario.py, `World.of`
 
 from __future__ import annotations
 
+import cmath
 import math
 import os
 
@@ -72,28 +73,26 @@ def apply_to_spec(spec: mujoco.MjSpec, s: Scenario, morph: Morphology) -> None:
         if j.name in legs:
             j.damping = np.asarray(j.damping) * s.damping_scale
             j.frictionloss += s.joint_friction * limit.get(j.name, 0.0)
-    turn = complex(math.cos(math.radians(s.bearing_deg)), math.sin(math.radians(s.bearing_deg)))
-    stretch = s.distance_m / morph.destination_distance_m
+    turn = cmath.rect(s.distance_m / morph.destination_distance_m, math.radians(s.bearing_deg))
     for thing in (*spec.sites, *spec.geoms):
         if thing.name in (DESTINATION_SITE, MARKER):
-            z = complex(thing.pos[0], thing.pos[1]) * turn * stretch
+            z = complex(thing.pos[0], thing.pos[1]) * turn
             thing.pos = [z.real, z.imag, thing.pos[2]]
 
 
-def file_worlds(path: str | os.PathLike[str], morph: Morphology, scale: float,
-                scenarios: list[Scenario], steps: int) -> list[World]:
-    """Each scenario's world on the file (`path`, already checked by load_model_file).
+def file_worlds(path: str | os.PathLike[str], base: BuiltModel, scenarios: list[Scenario],
+                steps: int) -> list[World]:
+    """Each scenario's world on the file `path`, which `base` is (load_model_file).
     The start must be where the export puts it, the stand keyframe's root over the origin:
     the bearing turns the destination about it, and the start heading and the goal's side
     are judged from there."""
-    out = []
-    for s in scenarios:
-        built: BuiltModel = load_model_file(path, morph, scale,
-                                            edit=lambda spec, s=s: apply_to_spec(spec, s, morph))
-        x, y = built.model.key(STAND_KEY).qpos[:2]
-        if math.hypot(x, y) > 1e-6 * scale:
-            raise ConfigError(f"{path}: its {STAND_KEY} keyframe starts the animal at x {x:g}, "
-                              f"y {y:g}; scenarios turn the destination about the origin: "
-                              f"keep the start at 0 0 and move the destination site instead")
-        out.append(World.of(built, s, steps))
-    return out
+    x, y = base.model.key(STAND_KEY).qpos[:2]
+    if math.hypot(x, y) > 1e-6 * base.scale:
+        raise ConfigError(f"{path}: its {STAND_KEY} keyframe starts the animal at x {x:g}, "
+                          f"y {y:g}; scenarios turn the destination about the origin: "
+                          f"keep the start at 0 0 and move the destination site instead")
+    morph = base.morphology
+    return [World.of(load_model_file(path, morph, base.scale,
+                                     edit=lambda spec, s=s: apply_to_spec(spec, s, morph)),
+                     s, steps)
+            for s in scenarios]

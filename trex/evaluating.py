@@ -161,7 +161,7 @@ def evaluate(genome: str | os.PathLike[str], model: str | None = None,
         from sim.model_file import load_model_file
 
         built = load_model_file(model_file, base, g.scale)
-        worlds = file_worlds(model_file, base, g.scale, chosen, g.steps)
+        worlds = file_worlds(model_file, built, chosen, g.steps)
     else:
         built = build_spec(base, scale=g.scale, name=name)
         worlds = None
