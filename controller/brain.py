@@ -61,7 +61,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
     "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
-    "pitch_rate_s": (0, 10)}
+    "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m",
             "knee_lead_s", "pitch_rate_s")
 FLAGS = ("mirror_right_turns",)
@@ -139,6 +139,13 @@ class BrainConfig:
     # difference of two readings 1/60 s apart multiplies the noise by 85), hence the filter.
     pitch_rate_gain: float = 0.0
     pitch_rate_s: float = 0.1
+    # The hip yaw reflex (docs/controller.md, "The hip yaw reflex"), for a body with a yaw
+    # hinge at each hip (a run's `hip_yaw`): each leg's yaw target is its hip's commanded
+    # swing about its centre (rad) × clip(yaw_gain · θ̄, ±yaw_max), so the leg turns as it
+    # sweeps through the stance and the swing brings it back. 0 = off, and no yaw targets:
+    # every genome before it, and every body without the joints.
+    yaw_gain: float = 0.0
+    yaw_max: float = 2.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -343,6 +350,9 @@ class Controller:
         self._sides_fixed = False
         self._any_mirrored = False
         self._last_swing: np.ndarray | None = None  # (2, P), for the knee's lead
+        # The hip yaw reflex's targets, (P, 2) left, right, rad: set by every tick when
+        # yaw_gain is on, None otherwise (the body then has no yaw to drive).
+        self.yaw: np.ndarray | None = None
         # The balance reflex's rate filter: the last new reading (NaN: none yet), its
         # tick, and the filtered rate, (P,) each.
         self._last_pitch = np.full(self.population, np.nan)
@@ -437,6 +447,17 @@ class Controller:
         targets[:, self._steer_hips] += change
         targets[:, self._steer_ankles] -= change
         return targets
+
+    def _yaw(self, geometry: EyeGeometry, y: np.ndarray, skew: np.ndarray | None
+             ) -> np.ndarray:
+        """(P, 2): each leg's yaw, its hip's commanded swing (the skew reflex's, when it is
+        on) × clip(yaw_gain · θ̄, ±yaw_max)."""
+        swing = self._hip_swing_gain * (y[0::2] - y[1::2]).T  # (P, 2): left, right
+        if skew is not None:
+            swing = swing * (1.0 + _LEFT_RIGHT.T * skew[:, None])
+        c = self.config
+        turn = np.clip(c.yaw_gain * self.steering_bearing(geometry), -c.yaw_max, c.yaw_max)
+        return swing * turn[:, None]
 
     def _lead_knees(self, targets: np.ndarray, y: np.ndarray,
                     skew: np.ndarray | None) -> np.ndarray:
@@ -537,8 +558,12 @@ class Controller:
             targets = self._lead_knees(targets, y[:, :P], skew)
         if skew is not None:
             targets = self._steer(targets, skew, y[:, :P])
+        yaw = self._yaw(geometry, y[:, :P], skew) if self.config.yaw_gain else None
         if self.config.mirror_right_turns:
             targets = self._mirror_out(targets)
+            if yaw is not None and self._any_mirrored:
+                # a left leg turning left is, in the mirror, the right leg turning right
+                yaw = np.where(self.mirrored[:, None], -yaw[:, ::-1], yaw)
         if self.config.pitch_gain or self.config.pitch_rate_gain:
             targets = self._balance(targets, body)
         self.time += self.config.dt
@@ -547,5 +572,8 @@ class Controller:
             w = self.time / self.config.ramp_s
             w = w * w * (3.0 - 2.0 * w)  # smoothstep: zero slope at both ends
             targets = self.start_pose + w * (targets - self.start_pose)
+            if yaw is not None:
+                yaw = w * yaw  # from the start pose's straight legs
+        self.yaw = yaw
         np.maximum(targets, self.lower, out=targets)
         return np.minimum(targets, self.upper, out=targets)

@@ -13,7 +13,7 @@ import numpy as np
 
 from controller.brain import CONTROL_DT
 from controller.interfaces import BodyState, JointLimits, JointState
-from sim.builder import STAND_KEY, BuiltModel, joint_limits
+from sim.builder import STAND_KEY, BuiltModel, joint_limits, yaw_actuators
 from sim.readout import SensorLayout
 
 
@@ -26,6 +26,7 @@ class SimWorld:
         self.substeps = round(CONTROL_DT / self.model.opt.timestep)
         ids = [self.model.actuator(n).id for n in built.joint_names]
         self._actuator_ids = np.array(ids)
+        self.yaw_ids = yaw_actuators(self.model)  # the hip yaws, if the body has them
         self.reset()
 
     def reset(self) -> None:
@@ -39,6 +40,14 @@ class SimWorld:
 
     def set_targets(self, targets_rad: np.ndarray) -> None:
         self.data.ctrl[self._actuator_ids] = targets_rad
+
+    def stance(self) -> np.ndarray:
+        """The leg joints' present targets (at reset: the standing pose's)."""
+        return self.data.ctrl[self._actuator_ids].copy()
+
+    def set_yaw(self, targets_rad: np.ndarray) -> None:
+        """The hip yaws' targets, left and right (sim/builder.py, hip_yaw)."""
+        self.data.ctrl[self.yaw_ids] = targets_rad
 
     def advance(self, ticks: int = 1) -> None:
         """Step the physics by whole control ticks.

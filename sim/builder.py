@@ -215,6 +215,8 @@ def _add_leg(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, side: str, hip_x:
     body, pos = torso, hip_pos
     for (seg, length, radius, mass), joint in zip(segments, m.joints[:2], strict=True):
         body = body.add_body(name=f"{side}_{seg}", pos=pos, **(tilt if seg == "thigh" else {}))
+        if seg == "thigh" and m.hip_yaw:
+            _add_hip_yaw(body, side, m, k)
         _add_leg_joint(body, side, joint, k, m.servo, m.joint_friction)
         # The capsule stops one radius short of the next joint so the shin's rounded
         # end never reaches the ground below the ankle (the foot carries the contact).
@@ -275,6 +277,27 @@ def _shin_y_in_foot(roll: float) -> list[float]:
     return [0.0, math.cos(roll), math.sin(roll)]
 
 
+YAW_RANGE_RAD = 0.6  # ±34°, inside the hip rotation a bird's or a human's hip allows
+YAW_SUFFIX = "hip_yaw"
+
+
+def yaw_actuators(model: mujoco.MjModel) -> np.ndarray:
+    """The hip yaw actuators' ids, left then right (empty for a body without them)."""
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{side}_{YAW_SUFFIX}")
+           for side in SIDES]
+    return np.array([i for i in ids if i >= 0], dtype=int)
+
+
+def _add_hip_yaw(thigh: mujoco.MjsBody, side: str, m: Morphology, k: _Scaled) -> None:
+    # First in the thigh's joint list, so it turns the whole leg about the vertical; the
+    # hip's own hinge then swings the leg in the turned plane. A scenario's dry joint
+    # friction applies to it as to the hip.
+    thigh.add_joint(name=f"{side}_{YAW_SUFFIX}", type=mujoco.mjtJoint.mjJNT_HINGE,
+                    axis=[0, 0, 1], range=[-YAW_RANGE_RAD, YAW_RANGE_RAD],
+                    armature=k.inertia(2.0),
+                    frictionloss=m.joint_friction * k.torque(m.joints[0].torque_limit_nm))
+
+
 def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled, servo=None,
                    friction: float = 0.0, axis: list[float] | None = None) -> None:
     # friction: a scenario's dry joint friction, a fraction of the joint's torque limit
@@ -307,6 +330,17 @@ def _add_actuators_and_sensors(spec: mujoco.MjSpec, m: Morphology, k: _Scaled) -
             act.ctrllimited = 1
             act.forcerange = [-limit, limit]
             act.forcelimited = 1
+    if m.hip_yaw:  # after the six, so the leg actuators keep ids 0–5 in joint order
+        hip = m.joints[0]
+        for side in SIDES:
+            name = f"{side}_{YAW_SUFFIX}"
+            act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act.set_to_position(kp=k.torque(hip.kp_nm_per_rad),
+                                kv=k.damping(hip.damping_nms_per_rad),
+                                timeconst=k.time(m.target_timeconst_s))
+            act.ctrlrange, act.ctrllimited = [-YAW_RANGE_RAD, YAW_RANGE_RAD], 1
+            limit = k.torque(hip.torque_limit_nm)
+            act.forcerange, act.forcelimited = [-limit, limit], 1
     site = mujoco.mjtObj.mjOBJ_SITE
     for eye in EYE_SITES:
         spec.add_sensor(name=f"{eye}_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
@@ -381,6 +415,9 @@ def build_spec(morph: Morphology, scale: float = 1.0, name: str | None = None) -
     """Build and compile one variant; `scale` shrinks it by dynamic similarity."""
     if not (math.isfinite(scale) and scale > 0):
         raise ValueError(f"scale must be a positive number, got {scale!r}")
+    if morph.hip_yaw and morph.servo is not None:
+        raise ValueError("hip_yaw adds a joint per leg; a servo body has one servo per leg "
+                         "joint and none for it")
     k = _Scaled(scale)
     torso_z_full, _ = _stand_heights(morph)
     pitch = _tail_pitch(morph, torso_z_full)

@@ -28,10 +28,11 @@ import numpy as np
 from mujoco import rollout
 
 from controller.brain import CONTROL_DT, BrainConfig, Controller
+from controller.errors import ConfigError
 from controller.fitness import FitnessAccumulator, FitnessSpec
 from controller.interfaces import BodyState
 from controller.observation import EyeGeometry, eye_geometry, nearest_ground_distance
-from sim.builder import STAND_KEY, BuiltModel, joint_limits
+from sim.builder import STAND_KEY, BuiltModel, joint_limits, yaw_actuators
 from sim.contacts import ContactAccumulator, ContactSummary, body_weight_n
 from sim.gait import ARRIVAL_M, GaitFigures, walking_window
 from sim.readout import SensorLayout
@@ -99,13 +100,20 @@ class PopulationEvaluator:
         self.workers = max(1, int(workers))
         self.layout = SensorLayout.of(m, built.joint_names, built.destination)
         self.substeps = round(CONTROL_DT / m.opt.timestep)
-        if [m.actuator(n).id for n in built.joint_names] != list(range(m.nu)):
-            raise RuntimeError("actuators must be in joint order")  # the builder's invariant
+        legs = len(built.joint_names)
+        self.yaw_ids = yaw_actuators(m)  # after the legs' (the builder's invariant)
+        if ([m.actuator(n).id for n in built.joint_names] != list(range(legs))
+                or list(self.yaw_ids) != list(range(legs, m.nu))):
+            raise RuntimeError("actuators must be in joint order, then the hip yaws")
+        if brain.yaw_gain and not self.yaw_ids.size:
+            raise ConfigError(f"brain.yaw_gain turns hip yaw joints; model "
+                              f"{built.spec.modelname!r} has none (physics hip_yaw = true)")
         self.limits = joint_limits(m, built.joint_names)
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, m.key(STAND_KEY).id)
         mujoco.mj_forward(m, d)
-        self.stance = d.ctrl.copy()
+        self.stance = d.ctrl[:legs].copy()  # the leg joints' (the controller's)
+        self._ctrl0 = d.ctrl.copy()  # every actuator's, the yaws' 0 too
         self._state0 = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
         mujoco.mj_getState(m, d, self._state0, STATE_SPEC)
         self._sensor0 = d.sensordata.copy()
@@ -274,7 +282,7 @@ class _Lane:
         senses = world.senses
         delayed = bool(world.delay.any())
         if delayed:  # the targets of the last MAX_DELAY + 1 ticks; before the first, stance
-            past = np.tile(ev.stance, (RING, P, 1))
+            past = np.tile(ev._ctrl0, (RING, P, 1))
             everyone = np.arange(P)
         pushes = np.flatnonzero(world.push_tick >= 0)
         contacts = ContactAccumulator(layout, P, m.opt.timestep, weight)
@@ -310,6 +318,9 @@ class _Lane:
                 targets = ctl.tick(body, sd[:, qpos], geometry)
             else:
                 targets = ctl.tick(*_sensed(body, sd[:, qpos], geometry, senses.at(t)))
+            if ev.yaw_ids.size:  # the hip yaws' targets beside the legs' (0: held straight)
+                targets = np.concatenate([targets, np.zeros((P, ev.yaw_ids.size))
+                                          if ctl.yaw is None else ctl.yaw], axis=1)
             if delayed:
                 past[t % RING] = targets
                 targets = past[(t - world.delay) % RING, everyone]

@@ -17,7 +17,15 @@ import numpy as np
 
 from controller.brain import CONTROL_DT
 from controller.errors import ConfigError, FileFormatError
-from sim.builder import DESTINATION_SITE, EYE_SITES, STAND_KEY, BuiltModel, joint_names
+from sim.builder import (
+    DESTINATION_SITE,
+    EYE_SITES,
+    SIDES,
+    STAND_KEY,
+    YAW_SUFFIX,
+    BuiltModel,
+    joint_names,
+)
 from sim.morphology import Morphology
 
 SENSOR_KINDS = ("qpos", "qvel", "force")
@@ -83,11 +91,14 @@ def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale:
                           f"FILE.xml')")
     wrong = [f"joint {n} is not a hinge" for n in names
              if model.joint(n).type != mujoco.mjtJoint.mjJNT_HINGE]
-    # The controller writes ctrl in the leg joints' order and nothing else.
+    # The controller writes ctrl in the leg joints' order, then the hip yaws' if the body
+    # has them (sim/builder.py, hip_yaw), and nothing else.
     actuators = [model.actuator(i).name for i in range(model.nu)]
-    if actuators != list(names):
+    yaws = [f"{side}_{YAW_SUFFIX}" for side in SIDES]
+    if actuators not in (list(names), [*names, *yaws]):
         wrong.append(f"its actuators are {', '.join(actuators)}; the controller drives "
-                     f"exactly {', '.join(names)}, in that order")
+                     f"exactly {', '.join(names)}, in that order (then "
+                     f"{', '.join(yaws)}, for a body with hip yaws)")
     for sensor, (kind, dim) in expected_sensors(names).items():
         s = model.sensor(sensor)
         if s.type != kind or s.dim != dim:

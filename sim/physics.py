@@ -25,6 +25,9 @@ PHYSICS_FIELDS: dict[str, tuple[type, float, float]] = {
     "impratio": (float, 1.0, 100.0),  # friction's constraint impedance ÷ the normal's
     "target_timeconst_s": (float, 0.0, 0.1),  # the position targets' filter (0: steps)
     "elliptic_cone": (bool, 0, 1),
+    # A body-plan switch, not physics, carried in this table because this table is what
+    # every genome carries to rebuild its world (sim/morphology.py, hip_yaw).
+    "hip_yaw": (bool, 0, 1),
 }
 # The ground contact's (time constant s, damping ratio): MuJoCo's solref, a pair.
 SOLREF_LIMITS = ((0.002, 0.2), (0.1, 10.0))
@@ -84,6 +87,9 @@ def apply_physics(m: Morphology, physics: dict[str, object], where: str = "physi
     if "contact_solref" in changes:
         changes["contact_solref"] = tuple(changes["contact_solref"])  # type: ignore[arg-type]
     out = m.with_changes(**changes)
+    if out.hip_yaw and out.servo is not None:
+        raise ConfigError(f"{where}.hip_yaw adds a yaw joint to each hip; model {m.name!r} "
+                          f"has six servos, one per leg joint, and none for it (drop it)")
     # MuJoCo quietly raises a contact time constant under two timesteps to two: refuse it
     # rather than run a ground other than the one asked for.
     if out.contact_solref[0] < 2 * out.timestep:

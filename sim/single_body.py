@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller.brain import BrainConfig, Controller
+from controller.errors import ConfigError
 from controller.fitness import FitnessAccumulator, FitnessSpec
 from controller.observation import eye_geometry
 from sim.body import SimJoints, SimSensors, SimWorld
@@ -22,8 +23,12 @@ class SingleBody:
     def __init__(self, world: SimWorld, genome: np.ndarray, brain: BrainConfig):
         self.world = world
         self.joints, self.sensors = SimJoints(world, lockstep=True), SimSensors(world)
+        if brain.yaw_gain and not world.yaw_ids.size:
+            raise ConfigError(f"brain.yaw_gain turns hip yaw joints; model "
+                              f"{world.built.spec.modelname!r} has none (physics hip_yaw = "
+                              f"true)")
         self.controller = Controller(genome, brain, self.joints.joint_names,
-                                     self.joints.limits, world.data.ctrl.copy())
+                                     self.joints.limits, world.stance())
         self.controller.reset(self.joints.read().positions)
         b = world.built
         self.fitness = FitnessAccumulator(FitnessSpec(b.morphology.fitness_weights,
@@ -36,7 +41,10 @@ class SingleBody:
         geometry = eye_geometry(body)
         self.fitness.add(geometry, body)
         q = self.joints.read().positions
-        self.joints.command(self.controller.tick(body, q, geometry)[0])
+        targets = self.controller.tick(body, q, geometry)[0]
+        if self.controller.yaw is not None:  # before command(), which steps the physics
+            self.world.set_yaw(self.controller.yaw[0])
+        self.joints.command(targets)
         self.ticks += 1
         return q
 

@@ -304,3 +304,18 @@ def test_packet_timeouts_ignore_a_wall_clock_step(monkeypatch):
     with open_bus(VirtualChain({1: MODELS["xl430"]})) as bus:
         assert bus.read(1, MODELS["xl430"], "present_position") == 2048
     assert bus.errors == {}
+
+
+def test_a_genome_that_turns_hip_yaws_is_refused_before_torque(rig, tmp_path, capsys):
+    from tests.conftest import built
+
+    chain, port, cal = rig()
+    yawing = tmp_path / "yaw.npz"
+    genome_io.save(yawing, np.zeros(genome_io.N_GENES),
+                   genome_io.GenomeMeta("tail", list(built("tail").joint_names),
+                                        extra={"brain": {"yaw_gain": 3.0}}))
+    assert main(["deploy", "--port", port, "--genome", str(yawing), "--calibration",
+                 str(cal)]) == 2
+    err = capsys.readouterr().err
+    assert "hip yaw" in err and "rig" in err and err.count("\n") == 1
+    assert chain.packets_handled == 0 and not any(s.torque_on for s in chain.servos)

@@ -64,7 +64,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--physics", action="append", metavar="FIELD=VALUE",
                    help="the model's physics, one field set apart from its own "
                         "(physics_substeps, impratio, target_timeconst_s, elliptic_cone, "
-                        "contact_solref=[T, D]); "
+                        "contact_solref=[T, D], and the body-plan switch hip_yaw=true); "
                         "recorded in the genome; repeatable (docs/model.md, 'A run's own "
                         "physics')")
     p.add_argument("--step-check", action="store_true", default=None,

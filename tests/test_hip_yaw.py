@@ -1,0 +1,150 @@
+"""The hip yaw: a body-plan switch (`hip_yaw` in a run's physics) and the reflex that
+drives it (`brain.yaw_gain`); docs/model.md and docs/controller.md, "The hip yaw reflex"."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from controller.brain import BrainConfig, Controller
+from controller.errors import ConfigError
+from controller.genome import N_GENES
+from controller.interfaces import BodyState
+from controller.observation import eye_geometry
+from sim.builder import STAND_KEY, build_spec, joint_limits, yaw_actuators
+from sim.evaluator import EpisodeSpec, PopulationEvaluator
+from sim.variants import build_variant, morphology
+
+YAW_BRAIN = BrainConfig(yaw_gain=3.0, yaw_max=1.5)
+
+
+@pytest.fixture(scope="module")
+def yawed():
+    return build_variant("tail", 1.0, {"hip_yaw": True})
+
+
+def test_the_yaw_turns_the_whole_leg_about_the_vertical_and_keeps_the_legs_ids(yawed):
+    m = yawed.model
+    plain = build_variant("tail", 1.0).model
+    assert m.nu == plain.nu + 2 and m.nq == plain.nq + 2
+    assert [m.actuator(i).name for i in range(m.nu)] == [*yawed.joint_names, "left_hip_yaw",
+                                                         "right_hip_yaw"]
+    np.testing.assert_array_equal(yaw_actuators(m), [6, 7])
+    assert yaw_actuators(plain).size == 0
+    for side in ("left", "right"):
+        thigh = m.body(f"{side}_thigh").id
+        on_thigh = [j for j in range(m.njnt) if m.jnt_bodyid[j] == thigh]
+        assert [m.joint(j).name for j in on_thigh] == [f"{side}_hip_yaw", f"{side}_hip"]
+        np.testing.assert_array_equal(m.jnt_axis[on_thigh[0]], [0, 0, 1])
+    key = m.key(STAND_KEY)
+    assert len(key.qpos) == m.nq and np.all(key.ctrl[6:] == 0.0)
+    # the stand is the plain body's: same leg targets, the yaws straight
+    np.testing.assert_array_equal(key.ctrl[:6], plain.key(STAND_KEY).ctrl)
+
+
+def test_a_servo_body_refuses_it():
+    with pytest.raises(ValueError, match="servo"):
+        build_spec(morphology("rig").with_changes(hip_yaw=True), scale=1 / 20)
+
+
+def _body(bearing_rad: float) -> BodyState:
+    """Two eyes 1 m apart at the origin looking along +x, the goal at `bearing_rad`."""
+    eyes = np.array([[0.0, 0.5, 4.0], [0.0, -0.5, 4.0]])
+    goal = 15.0 * np.array([np.cos(bearing_rad), np.sin(bearing_rad), 0.0])
+    return BodyState(eye_pos=eyes[None], eye_dir=np.tile([1.0, 0.0, 0.0], (1, 2, 1)),
+                     destination=goal[None], pitch=np.zeros(1), roll=np.zeros(1),
+                     torso_height=np.full(1, 4.6))
+
+
+def _controllers(brain: BrainConfig, yawed) -> Controller:
+    g = np.random.default_rng(3).uniform(-2, 2, (1, N_GENES))
+    limits = joint_limits(yawed.model, yawed.joint_names)
+    stance = np.asarray(yawed.model.key(STAND_KEY).ctrl)[:6]
+    return Controller(g, brain, yawed.joint_names, limits, stance)
+
+
+def test_the_reflex_is_the_commanded_hip_swing_times_the_clipped_turn(yawed):
+    ctl = _controllers(YAW_BRAIN, yawed)
+    off = _controllers(BrainConfig(), yawed)
+    q = np.asarray(yawed.model.key(STAND_KEY).ctrl)[None, :6]
+    for k in range(90):
+        body = _body(0.6)  # 3 × 0.6 rad: the turn is clipped at yaw_max
+        t = ctl.tick(body, q)
+        t_off = off.tick(body, q)
+        assert off.yaw is None
+        np.testing.assert_array_equal(t, t_off)  # the legs' targets are the plain brain's
+        y = np.maximum(ctl.cpg.x_block[:, 0], 0.0)
+        swing = 0.6 * (y[0::2] - y[1::2])
+        w = min(1.0, (k + 1) / 60)
+        w = w * w * (3 - 2 * w) if w < 1 else 1.0
+        bearing = ctl.steering_bearing(eye_geometry(body))[0]  # ≈ 0.6: the eyes are apart
+        np.testing.assert_allclose(ctl.yaw[0], w * swing * min(3.0 * bearing, 1.5), atol=1e-12)
+    assert np.abs(ctl.yaw).max() > 0.01
+
+
+def test_a_mirrored_goal_gets_the_mirrored_yaw(yawed):
+    brain = dataclasses.replace(YAW_BRAIN, mirror_right_turns=True)
+    left, right = _controllers(brain, yawed), _controllers(brain, yawed)
+    q = np.asarray(yawed.model.key(STAND_KEY).ctrl)[None, :6]
+    for _ in range(120):
+        left.tick(_body(0.4), q)
+        right.tick(_body(-0.4), q)
+        np.testing.assert_allclose(right.yaw, -left.yaw[:, ::-1], atol=1e-12)
+    assert np.abs(left.yaw).max() > 0.01
+
+
+def test_the_evaluator_drives_the_yaws_and_agrees_with_the_single_body_path(yawed):
+    from sim.body import SimWorld
+    from sim.single_body import SingleBody
+
+    g = np.random.default_rng(5).uniform(-2, 2, N_GENES)
+    spec = EpisodeSpec(steps=120, record=True)
+    with PopulationEvaluator(yawed, YAW_BRAIN, spec) as ev:
+        fast = ev.evaluate(g[None])
+        applied = ev.last_recording.targets[:, 0, 6:]
+    assert np.abs(applied).max() > 0.01  # the yaws moved
+    world = SimWorld(yawed)
+    single = SingleBody(world, g, YAW_BRAIN)
+    single.run(120)
+    assert single.fitness.total[0] == pytest.approx(fast.fitness[0], rel=1e-3)
+    assert world.torso_position()[0] == pytest.approx(fast.forward_distance_m[0], abs=0.02)
+    yaw_q = [world.model.jnt_qposadr[world.model.joint(f"{s}_hip_yaw").id]
+             for s in ("left", "right")]
+    assert np.abs(world.data.qpos[yaw_q]).max() > 1e-3
+
+
+def test_a_yaw_brain_on_a_body_without_the_joints_is_refused():
+    from sim.body import SimWorld
+    from sim.single_body import SingleBody
+
+    plain = build_variant("tail", 1.0)
+    with pytest.raises(ConfigError, match="hip_yaw"):
+        PopulationEvaluator(plain, YAW_BRAIN, EpisodeSpec(steps=10))
+    with pytest.raises(ConfigError, match="hip_yaw"):
+        SingleBody(SimWorld(plain), np.zeros(N_GENES), YAW_BRAIN)
+
+
+def test_the_physics_table_carries_it_and_the_rig_refuses_it():
+    from sim.physics import check_physics
+    from trex.run_config import config_from_dict
+
+    assert check_physics({"hip_yaw": True}) == {"hip_yaw": True}
+    with pytest.raises(ConfigError, match="hip_yaw must be true or false"):
+        check_physics({"hip_yaw": 1})
+    with pytest.raises(ConfigError, match="six servos"):
+        config_from_dict({"model": "rig", "physics": {"hip_yaw": True}})
+    assert config_from_dict({"model": "tail", "physics": {"hip_yaw": True}}).physics == {
+        "hip_yaw": True}
+
+
+def test_a_model_file_may_carry_the_yaws_after_the_legs(yawed, tmp_path):
+    from sim.model_file import load_model_file
+
+    path = tmp_path / "yawed.xml"
+    path.write_text(yawed.spec.to_xml())
+    loaded = load_model_file(path, yawed.morphology, 1.0)
+    np.testing.assert_array_equal(yaw_actuators(loaded.model), [6, 7])
+    with PopulationEvaluator(loaded, YAW_BRAIN, EpisodeSpec(steps=30)) as ev:
+        assert np.isfinite(ev.evaluate(np.zeros((1, N_GENES))).fitness).all()
