@@ -139,7 +139,7 @@ class BrainConfig:
     # difference of two readings 1/60 s apart multiplies the noise by 85), hence the filter.
     pitch_rate_gain: float = 0.0
     pitch_rate_s: float = 0.1
-    # The hip yaw reflex (docs/controller.md, "The hip yaw reflex"), for a body with a yaw
+    # The hip yaw reflex (docs/controller.md, "The hip yaw"), for a body with a yaw
     # hinge at each hip (a run's `hip_yaw`): each leg's yaw target is its hip's commanded
     # swing about its centre (rad) × clip(yaw_gain · θ̄, ±yaw_max), so the leg turns as it
     # sweeps through the stance and the swing brings it back. 0 = off, and no yaw targets:

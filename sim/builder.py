@@ -15,6 +15,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from controller.errors import ConfigError
 from controller.interfaces import JointLimits
 from sim.morphology import Morphology
 
@@ -216,7 +217,7 @@ def _add_leg(torso: mujoco.MjsBody, m: Morphology, k: _Scaled, side: str, hip_x:
     for (seg, length, radius, mass), joint in zip(segments, m.joints[:2], strict=True):
         body = body.add_body(name=f"{side}_{seg}", pos=pos, **(tilt if seg == "thigh" else {}))
         if seg == "thigh" and m.hip_yaw:
-            _add_hip_yaw(body, side, m, k)
+            _add_hip_yaw(body, side, m, k, roll)
         _add_leg_joint(body, side, joint, k, m.servo, m.joint_friction)
         # The capsule stops one radius short of the next joint so the shin's rounded
         # end never reaches the ground below the ankle (the foot carries the contact).
@@ -288,12 +289,26 @@ def yaw_actuators(model: mujoco.MjModel) -> np.ndarray:
     return np.array([i for i in ids if i >= 0], dtype=int)
 
 
-def _add_hip_yaw(thigh: mujoco.MjsBody, side: str, m: Morphology, k: _Scaled) -> None:
+def require_yaw_joints(built: BuiltModel, yaw_gain: float) -> None:
+    """Refuse a brain whose hip yaw reflex is on (`yaw_gain`) for a body without the
+    joints (ConfigError, one line)."""
+    if not yaw_gain or yaw_actuators(built.model).size:
+        return
+    fix = ("it has one servo per leg joint and none for a yaw" if built.morphology.servo
+           else "add physics hip_yaw = true, or set yaw_gain = 0")
+    raise ConfigError(f"brain.yaw_gain turns hip yaw joints; model {built.spec.modelname!r} "
+                      f"has none ({fix})")
+
+
+def _add_hip_yaw(thigh: mujoco.MjsBody, side: str, m: Morphology, k: _Scaled,
+                 roll: float) -> None:
     # First in the thigh's joint list, so it turns the whole leg about the vertical; the
-    # hip's own hinge then swings the leg in the turned plane. A scenario's dry joint
-    # friction applies to it as to the hip.
+    # hip's own hinge then swings the leg in the turned plane. The axis is the world's
+    # vertical in the thigh's frame, which an adducted leg rolls by `roll` about x. A
+    # scenario's dry joint friction applies to it as to the hip.
     thigh.add_joint(name=f"{side}_{YAW_SUFFIX}", type=mujoco.mjtJoint.mjJNT_HINGE,
-                    axis=[0, 0, 1], range=[-YAW_RANGE_RAD, YAW_RANGE_RAD],
+                    axis=[0.0, math.sin(roll), math.cos(roll)],
+                    range=[-YAW_RANGE_RAD, YAW_RANGE_RAD],
                     armature=k.inertia(2.0),
                     frictionloss=m.joint_friction * k.torque(m.joints[0].torque_limit_nm))
 

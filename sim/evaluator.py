@@ -28,11 +28,10 @@ import numpy as np
 from mujoco import rollout
 
 from controller.brain import CONTROL_DT, BrainConfig, Controller
-from controller.errors import ConfigError
 from controller.fitness import FitnessAccumulator, FitnessSpec
 from controller.interfaces import BodyState
 from controller.observation import EyeGeometry, eye_geometry, nearest_ground_distance
-from sim.builder import STAND_KEY, BuiltModel, joint_limits, yaw_actuators
+from sim.builder import STAND_KEY, BuiltModel, joint_limits, require_yaw_joints, yaw_actuators
 from sim.contacts import ContactAccumulator, ContactSummary, body_weight_n
 from sim.gait import ARRIVAL_M, GaitFigures, walking_window
 from sim.readout import SensorLayout
@@ -105,9 +104,7 @@ class PopulationEvaluator:
         if ([m.actuator(n).id for n in built.joint_names] != list(range(legs))
                 or list(self.yaw_ids) != list(range(legs, m.nu))):
             raise RuntimeError("actuators must be in joint order, then the hip yaws")
-        if brain.yaw_gain and not self.yaw_ids.size:
-            raise ConfigError(f"brain.yaw_gain turns hip yaw joints; model "
-                              f"{built.spec.modelname!r} has none (physics hip_yaw = true)")
+        require_yaw_joints(built, brain.yaw_gain)
         self.limits = joint_limits(m, built.joint_names)
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, m.key(STAND_KEY).id)
@@ -318,9 +315,11 @@ class _Lane:
                 targets = ctl.tick(body, sd[:, qpos], geometry)
             else:
                 targets = ctl.tick(*_sensed(body, sd[:, qpos], geometry, senses.at(t)))
-            if ev.yaw_ids.size:  # the hip yaws' targets beside the legs' (0: held straight)
-                targets = np.concatenate([targets, np.zeros((P, ev.yaw_ids.size))
-                                          if ctl.yaw is None else ctl.yaw], axis=1)
+            if ev.yaw_ids.size:  # the hip yaws' targets beside the legs'; without the
+                # reflex, the stand's (as the single-body path leaves them)
+                targets = np.concatenate([targets, np.broadcast_to(
+                    ev._ctrl0[ev.yaw_ids], (P, ev.yaw_ids.size)) if ctl.yaw is None
+                    else ctl.yaw], axis=1)
             if delayed:
                 past[t % RING] = targets
                 targets = past[(t - world.delay) % RING, everyone]

@@ -101,8 +101,8 @@ class Morphology:
     elliptic_cone: bool = True
     impratio: float = 1.0
     contact_solref: tuple[float, float] = (0.02, 1.0)  # ground contact (time const, damping)
-    # A yaw hinge at each hip, about the vertical, before the hip's own (docs/model.md,
-    # "A hip yaw"): what a walk whose feet grip turns with. Not a leg joint of the joint
+    # A yaw hinge at each hip, about the vertical, before the hip's own (docs/controller.md,
+    # "The hip yaw"): what a walk whose feet grip turns with. Not a leg joint of the joint
     # interface (the rig has six servos): the controller drives it with its hip yaw reflex.
     hip_yaw: bool = False
     # The scaled rig: every leg joint driven by this servo model (unscaled numbers).

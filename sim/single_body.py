@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from controller.brain import BrainConfig, Controller
-from controller.errors import ConfigError
 from controller.fitness import FitnessAccumulator, FitnessSpec
 from controller.observation import eye_geometry
 from sim.body import SimJoints, SimSensors, SimWorld
+from sim.builder import require_yaw_joints
 
 
 class SingleBody:
@@ -23,10 +23,7 @@ class SingleBody:
     def __init__(self, world: SimWorld, genome: np.ndarray, brain: BrainConfig):
         self.world = world
         self.joints, self.sensors = SimJoints(world, lockstep=True), SimSensors(world)
-        if brain.yaw_gain and not world.yaw_ids.size:
-            raise ConfigError(f"brain.yaw_gain turns hip yaw joints; model "
-                              f"{world.built.spec.modelname!r} has none (physics hip_yaw = "
-                              f"true)")
+        require_yaw_joints(world.built, brain.yaw_gain)
         self.controller = Controller(genome, brain, self.joints.joint_names,
                                      self.joints.limits, world.stance())
         self.controller.reset(self.joints.read().positions)

@@ -1,10 +1,12 @@
 """The hip yaw: a body-plan switch (`hip_yaw` in a run's physics) and the reflex that
-drives it (`brain.yaw_gain`); docs/model.md and docs/controller.md, "The hip yaw reflex"."""
+drives it (`brain.yaw_gain`); docs/model.md, "A run's own physics", and docs/controller.md,
+"The hip yaw"."""
 
 from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -37,11 +39,21 @@ def test_the_yaw_turns_the_whole_leg_about_the_vertical_and_keeps_the_legs_ids(y
         thigh = m.body(f"{side}_thigh").id
         on_thigh = [j for j in range(m.njnt) if m.jnt_bodyid[j] == thigh]
         assert [m.joint(j).name for j in on_thigh] == [f"{side}_hip_yaw", f"{side}_hip"]
-        np.testing.assert_array_equal(m.jnt_axis[on_thigh[0]], [0, 0, 1])
     key = m.key(STAND_KEY)
     assert len(key.qpos) == m.nq and np.all(key.ctrl[6:] == 0.0)
     # the stand is the plain body's: same leg targets, the yaws straight
     np.testing.assert_array_equal(key.ctrl[:6], plain.key(STAND_KEY).ctrl)
+
+
+@pytest.mark.parametrize("name", ["tail", "anatomical"])  # anatomical: the legs are rolled
+def test_the_yaw_axis_is_the_world_vertical_at_the_stand(name):
+    m = build_variant(name, 1.0, {"hip_yaw": True}).model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(STAND_KEY).id)
+    mujoco.mj_forward(m, d)
+    for side in ("left", "right"):
+        np.testing.assert_allclose(d.xaxis[m.joint(f"{side}_hip_yaw").id], [0, 0, 1],
+                                   atol=1e-9)
 
 
 def test_a_servo_body_refuses_it():
@@ -84,6 +96,22 @@ def test_the_reflex_is_the_commanded_hip_swing_times_the_clipped_turn(yawed):
     assert np.abs(ctl.yaw).max() > 0.01
 
 
+def test_with_the_skew_reflex_on_the_yaw_follows_the_skewed_swing(yawed):
+    brain = dataclasses.replace(YAW_BRAIN, steer_gain=1.0, steer_max=0.5)
+    ctl = _controllers(brain, yawed)
+    q = np.asarray(yawed.model.key(STAND_KEY).ctrl)[None, :6]
+    for _ in range(90):
+        body = _body(0.2)
+        ctl.tick(body, q)
+    geometry = eye_geometry(body)
+    s = ctl.steering(geometry)[0]
+    y = np.maximum(ctl.cpg.x_block[:, 0], 0.0)
+    swing = 0.6 * (y[0::2] - y[1::2]) * np.array([1.0 - s, 1.0 + s])  # left shorter
+    turn = min(3.0 * ctl.steering_bearing(geometry)[0], 1.5)
+    assert 0 < s <= 0.5
+    np.testing.assert_allclose(ctl.yaw[0], swing * turn, atol=1e-12)
+
+
 def test_a_mirrored_goal_gets_the_mirrored_yaw(yawed):
     brain = dataclasses.replace(YAW_BRAIN, mirror_right_turns=True)
     left, right = _controllers(brain, yawed), _controllers(brain, yawed)
@@ -115,6 +143,21 @@ def test_the_evaluator_drives_the_yaws_and_agrees_with_the_single_body_path(yawe
     assert np.abs(world.data.qpos[yaw_q]).max() > 1e-3
 
 
+def test_a_delay_holds_the_yaws_back_with_the_legs(yawed):
+    from sim.scenario import Scenario, build_worlds
+
+    goal = Scenario(bearing_deg=20.0)  # a turn from the first tick
+    w = build_worlds(yawed.morphology, [goal, dataclasses.replace(goal, delay_ticks=2)], 1.0,
+                     "tail", 90)
+    g = np.random.default_rng(5).uniform(-2, 2, N_GENES)
+    with PopulationEvaluator(yawed, YAW_BRAIN, EpisodeSpec(steps=90, record=True)) as ev:
+        ev.evaluate(g[None], w)
+        applied = ev.last_recording.targets  # (T, 2, nu)
+    np.testing.assert_array_equal(applied[:2, 1], np.tile(ev._ctrl0, (2, 1)))
+    np.testing.assert_array_equal(applied[2, 1], applied[0, 0])  # the yaws' columns too
+    assert np.abs(applied[0, 0, 6:]).max() > 0 and np.abs(applied[:, 0, 6:]).max() > 1e-3
+
+
 def test_a_yaw_brain_on_a_body_without_the_joints_is_refused():
     from sim.body import SimWorld
     from sim.single_body import SingleBody
@@ -137,6 +180,29 @@ def test_the_physics_table_carries_it_and_the_rig_refuses_it():
         config_from_dict({"model": "rig", "physics": {"hip_yaw": True}})
     assert config_from_dict({"model": "tail", "physics": {"hip_yaw": True}}).physics == {
         "hip_yaw": True}
+    with pytest.raises(ConfigError, match="add physics hip_yaw"):
+        config_from_dict({"model": "tail", "brain": {"yaw_gain": 2.0}})
+
+
+def test_commands_that_run_on_the_rig_refuse_a_yaw_genome_in_one_line(tmp_path, capsys):
+    from controller import genome as genome_io
+    from trex.cli import main
+
+    rig_names = list(build_variant("rig").joint_names)
+    rig_yaw = tmp_path / "rig-yaw.npz"
+    genome_io.save(rig_yaw, np.zeros(N_GENES), genome_io.GenomeMeta(
+        "rig", rig_names, extra={"scale": 0.05, "physics": {"hip_yaw": True}}))
+    assert main(["replay", str(rig_yaw)]) == 2
+    err = capsys.readouterr().err
+    assert "six servos" in err and err.count("\n") == 1
+    tail_yaw = tmp_path / "tail-yaw.npz"
+    genome_io.save(tail_yaw, np.zeros(N_GENES), genome_io.GenomeMeta(
+        "tail", list(build_variant("tail").joint_names), extra={"physics": {"hip_yaw": True}}))
+    for command in (["parity", "--genome", str(tail_yaw), "--seconds", "1"],
+                    ["calibrate", "--torque-report", str(tail_yaw)]):
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert "none for a yaw" in err and err.count("\n") == 1
 
 
 def test_a_model_file_may_carry_the_yaws_after_the_legs(yawed, tmp_path):

@@ -96,6 +96,7 @@ def torque_report(genome: str | os.PathLike[str], rig_scale: float | None = None
 
     s = check_rig_scale(rig_scale)
     g = read_genome(genome)
+    g.require_no_hip_yaw("the torque report")
     if g.steps > MAX_RECORDED_STEPS:
         raise ConfigError(f"{genome}: {g.steps} steps are more than the torque report "
                           f"records ({MAX_RECORDED_STEPS}, one hour)")

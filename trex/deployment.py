@@ -333,10 +333,7 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
         raise ConfigError(f"{genome} drives joints {list(g.joint_names)} but {calibration} "
                           f"calibrates {list(calib.joint_names)}; refusing before any torque "
                           f"is enabled")
-    if g.brain.yaw_gain or g.physics.get("hip_yaw"):
-        raise ConfigError(f"{genome} turns hip yaw joints (brain.yaw_gain, physics hip_yaw); "
-                          f"the rig has one servo per hip, knee and ankle and none for a yaw "
-                          f"(a gait evolved without hip_yaw runs on it)")
+    g.require_no_hip_yaw("trex deploy")
     brain = adapt_brain(g.brain, g.scale, calib.rig_scale)
     warnings = blind_reflexes(brain, body)
     if warn is not None:

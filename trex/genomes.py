@@ -63,6 +63,16 @@ class GenomeFile:
                               f"{parameter} builds the rig on the rig's own, so the two "
                               f"cannot be combined")
 
+    def require_no_hip_yaw(self, command: str) -> None:
+        """Refuse a genome that turns hip yaw joints (brain.yaw_gain, physics hip_yaw) in
+        `command`, which runs it on the rig: one servo per hip, knee and ankle, none for a
+        yaw."""
+        if self.brain.yaw_gain or self.physics.get("hip_yaw"):
+            raise GenomeError(f"{self.path} turns hip yaw joints (brain.yaw_gain, physics "
+                              f"hip_yaw); {command} runs on the rig, which has one servo per "
+                              f"hip, knee and ankle and none for a yaw (a gait evolved "
+                              f"without hip_yaw runs on it)")
+
     @property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(self.meta.joint_names)

@@ -261,6 +261,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     truth = rig_model(truth_params, "truth_params") if truth_params is not None else built
     truth_servo = read_parameters(truth_params)[1] if truth_params is not None else None
     g = read_genome(genome, joint_names=built.joint_names)
+    g.require_no_hip_yaw("trex parity")
     if g.model == "rig":  # a full-size gait never ran on the rig's physics either way
         g.require_own_physics("parity")  # its twin and rig model run the rig's own physics
     calib = calibration_for_model("rig")

@@ -148,7 +148,9 @@ def write_trajectory(path: str | os.PathLike[str], built: Any, rec: Any, xml: st
 
     time (T,), qpos (T, nq), qvel (T, nv), ctrl (T, nu) — the actuator inputs in force
     during the tick that starts at that row (the last row starts no tick: NaN) — with
-    joint_names (the actuated joints), body_names and model_xml, the MJCF the replay ran:
+    joint_names (the controller's leg joints), actuator_names (ctrl's columns: the leg
+    joints', then the hip yaws' on a body with them), body_names and model_xml, the MJCF the
+    replay ran:
     a --model-file verbatim, a built-in model as MuJoCo writes it (its writer rounds numbers
     to 6 significant digits, so a re-simulation from it agrees to about 1e-6, not bit for
     bit). T = ticks + 1: row 0 is the start, row k the state after k ticks.
@@ -169,4 +171,5 @@ def write_trajectory(path: str | os.PathLike[str], built: Any, rec: Any, xml: st
         np.savez(f, time=states[:, 0].copy(), qpos=states[:, 1:1 + nq].copy(),
                  qvel=states[:, 1 + nq:1 + nq + nv].copy(), ctrl=ctrl,
                  joint_names=np.array(built.joint_names), body_names=np.array(bodies),
+                 actuator_names=np.array([m.actuator(i).name for i in range(m.nu)]),
                  model_xml=np.array(xml))

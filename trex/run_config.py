@@ -235,11 +235,14 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     ga.pop("population")
     try:
         GaConfig(**ga, population=d["population"])
-        brain_from_dict(d["brain"], "brain")
+        brain = brain_from_dict(d["brain"], "brain")
     except TypeError as e:
         raise ConfigError(f"{at}ga: {e}") from None
     except TrexError as e:
         raise ConfigError(f"{at}{e}") from None
+    if brain.yaw_gain and not d["physics"].get("hip_yaw"):
+        raise ConfigError(f"{at}brain.yaw_gain turns hip yaw joints; the run's body has none "
+                          f"(add physics hip_yaw = true, or set yaw_gain = 0)")
     d["ga"] = ga
     return RunConfig(**d)
 
