@@ -110,7 +110,7 @@ class PopulationEvaluator:
         mujoco.mj_resetDataKeyframe(m, d, m.key(STAND_KEY).id)
         mujoco.mj_forward(m, d)
         self.stance = d.ctrl[:legs].copy()  # the leg joints' (the controller's)
-        self._ctrl0 = d.ctrl.copy()  # every actuator's, the yaws' 0 too
+        self.ctrl0 = d.ctrl.copy()  # every actuator's, the yaws' 0 too
         self._state0 = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
         mujoco.mj_getState(m, d, self._state0, STATE_SPEC)
         self._sensor0 = d.sensordata.copy()
@@ -279,7 +279,7 @@ class _Lane:
         senses = world.senses
         delayed = bool(world.delay.any())
         if delayed:  # the targets of the last MAX_DELAY + 1 ticks; before the first, stance
-            past = np.tile(ev._ctrl0, (RING, P, 1))
+            past = np.tile(ev.ctrl0, (RING, P, 1))
             everyone = np.arange(P)
         pushes = np.flatnonzero(world.push_tick >= 0)
         contacts = ContactAccumulator(layout, P, m.opt.timestep, weight)
@@ -318,7 +318,7 @@ class _Lane:
             if ev.yaw_ids.size:  # the hip yaws' targets beside the legs'; without the
                 # reflex, the stand's (as the single-body path leaves them)
                 targets = np.concatenate([targets, np.broadcast_to(
-                    ev._ctrl0[ev.yaw_ids], (P, ev.yaw_ids.size)) if ctl.yaw is None
+                    ev.ctrl0[ev.yaw_ids], (P, ev.yaw_ids.size)) if ctl.yaw is None
                     else ctl.yaw], axis=1)
             if delayed:
                 past[t % RING] = targets

@@ -153,7 +153,7 @@ def test_a_delay_holds_the_yaws_back_with_the_legs(yawed):
     with PopulationEvaluator(yawed, YAW_BRAIN, EpisodeSpec(steps=90, record=True)) as ev:
         ev.evaluate(g[None], w)
         applied = ev.last_recording.targets  # (T, 2, nu)
-    np.testing.assert_array_equal(applied[:2, 1], np.tile(ev._ctrl0, (2, 1)))
+    np.testing.assert_array_equal(applied[:2, 1], np.tile(ev.ctrl0, (2, 1)))
     np.testing.assert_array_equal(applied[2, 1], applied[0, 0])  # the yaws' columns too
     assert np.abs(applied[0, 0, 6:]).max() > 0 and np.abs(applied[:, 0, 6:]).max() > 1e-3
 
