@@ -41,8 +41,6 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 if TYPE_CHECKING:
     from sim.readout import SensorLayout
 
-SIDES = ("left", "right")
-
 
 class Outcome(NamedTuple):
     headings_deg: list[float]  # every 5 s from the start
@@ -59,7 +57,14 @@ def run(genome_path: str, skew: float, rule: str, gain: float, seconds: float) -
 
     from controller.brain import CONTROL_DT, Controller
     from controller.observation import eye_geometry
-    from sim.builder import STAND_KEY, YAW_RANGE_RAD, build_spec, joint_limits, yaw_actuators
+    from sim.builder import (
+        SIDES,
+        STAND_KEY,
+        YAW_RANGE_RAD,
+        build_spec,
+        joint_limits,
+        yaw_actuators,
+    )
     from sim.contacts import ContactAccumulator, body_weight_n
     from sim.readout import SensorLayout
     from trex.genomes import read_genome

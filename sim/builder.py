@@ -9,6 +9,7 @@ zero is the straight, vertical leg; the standing pose is the keyframe ``stand``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from controller.errors import ConfigError
 from controller.interfaces import JointLimits
-from sim.morphology import Morphology
+from sim.morphology import LegJoint, Morphology
 
 SIDES = ("left", "right")
 STAND_KEY = "stand"
@@ -282,10 +283,12 @@ YAW_RANGE_RAD = 0.6  # ±34°, inside the hip rotation a bird's or a human's hip
 YAW_SUFFIX = "hip_yaw"
 
 
+YAW_NAMES = tuple(f"{side}_{YAW_SUFFIX}" for side in SIDES)  # joints and actuators
+
+
 def yaw_actuators(model: mujoco.MjModel) -> np.ndarray:
     """The hip yaw actuators' ids, left then right (empty for a body without them)."""
-    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{side}_{YAW_SUFFIX}")
-           for side in SIDES]
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in YAW_NAMES]
     return np.array([i for i in ids if i >= 0], dtype=int)
 
 
@@ -300,17 +303,19 @@ def require_yaw_joints(built: BuiltModel, yaw_gain: float) -> None:
                       f"has none ({fix})")
 
 
+def _yaw_joint(m: Morphology) -> LegJoint:
+    """The hip yaw as a leg joint: the hip's actuator numbers, its own range."""
+    return dataclasses.replace(m.joints[0], name=YAW_SUFFIX,
+                               range_rad=(-YAW_RANGE_RAD, YAW_RANGE_RAD))
+
+
 def _add_hip_yaw(thigh: mujoco.MjsBody, side: str, m: Morphology, k: _Scaled,
                  roll: float) -> None:
     # First in the thigh's joint list, so it turns the whole leg about the vertical; the
     # hip's own hinge then swings the leg in the turned plane. The axis is the world's
-    # vertical in the thigh's frame, which an adducted leg rolls by `roll` about x. A
-    # scenario's dry joint friction applies to it as to the hip.
-    thigh.add_joint(name=f"{side}_{YAW_SUFFIX}", type=mujoco.mjtJoint.mjJNT_HINGE,
-                    axis=[0.0, math.sin(roll), math.cos(roll)],
-                    range=[-YAW_RANGE_RAD, YAW_RANGE_RAD],
-                    armature=k.inertia(2.0),
-                    frictionloss=m.joint_friction * k.torque(m.joints[0].torque_limit_nm))
+    # vertical in the thigh's frame, which an adducted leg rolls by `roll` about x.
+    _add_leg_joint(thigh, side, _yaw_joint(m), k, friction=m.joint_friction,
+                   axis=[0.0, math.sin(roll), math.cos(roll)])
 
 
 def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled, servo=None,
@@ -328,34 +333,30 @@ def _add_leg_joint(body: mujoco.MjsBody, side: str, joint, k: _Scaled, servo=Non
     )
 
 
+def _add_position_actuator(spec: mujoco.MjSpec, name: str, j: LegJoint, m: Morphology,
+                           k: _Scaled) -> None:
+    act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    if m.servo:  # a real servo's numbers, not the animal's scaled ones
+        act.set_to_position(kp=m.servo.kp, kv=m.servo.kv)
+        limit = m.servo.force_limit
+    else:
+        act.set_to_position(kp=k.torque(j.kp_nm_per_rad),
+                            kv=k.damping(j.damping_nms_per_rad),
+                            timeconst=k.time(m.target_timeconst_s))
+        limit = k.torque(j.torque_limit_nm)
+    act.ctrlrange = list(j.range_rad)
+    act.ctrllimited = 1
+    act.forcerange = [-limit, limit]
+    act.forcelimited = 1
+
+
 def _add_actuators_and_sensors(spec: mujoco.MjSpec, m: Morphology, k: _Scaled) -> None:
     for side in SIDES:
         for j in m.joints:
-            name = f"{side}_{j.name}"
-            act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            if m.servo:  # a real servo's numbers, not the animal's scaled ones
-                act.set_to_position(kp=m.servo.kp, kv=m.servo.kv)
-                limit = m.servo.force_limit
-            else:
-                act.set_to_position(kp=k.torque(j.kp_nm_per_rad),
-                                    kv=k.damping(j.damping_nms_per_rad),
-                                    timeconst=k.time(m.target_timeconst_s))
-                limit = k.torque(j.torque_limit_nm)
-            act.ctrlrange = list(j.range_rad)
-            act.ctrllimited = 1
-            act.forcerange = [-limit, limit]
-            act.forcelimited = 1
+            _add_position_actuator(spec, f"{side}_{j.name}", j, m, k)
     if m.hip_yaw:  # after the six, so the leg actuators keep ids 0–5 in joint order
-        hip = m.joints[0]
-        for side in SIDES:
-            name = f"{side}_{YAW_SUFFIX}"
-            act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            act.set_to_position(kp=k.torque(hip.kp_nm_per_rad),
-                                kv=k.damping(hip.damping_nms_per_rad),
-                                timeconst=k.time(m.target_timeconst_s))
-            act.ctrlrange, act.ctrllimited = [-YAW_RANGE_RAD, YAW_RANGE_RAD], 1
-            limit = k.torque(hip.torque_limit_nm)
-            act.forcerange, act.forcelimited = [-limit, limit], 1
+        for name in YAW_NAMES:
+            _add_position_actuator(spec, name, _yaw_joint(m), m, k)
     site = mujoco.mjtObj.mjOBJ_SITE
     for eye in EYE_SITES:
         spec.add_sensor(name=f"{eye}_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,

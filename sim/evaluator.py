@@ -282,6 +282,8 @@ class _Lane:
             past = np.tile(ev.ctrl0, (RING, P, 1))
             everyone = np.arange(P)
         pushes = np.flatnonzero(world.push_tick >= 0)
+        # without the yaw reflex, the stand's yaw targets (as the single-body path leaves them)
+        held_yaw = np.broadcast_to(ev.ctrl0[ev.yaw_ids], (P, ev.yaw_ids.size))
         contacts = ContactAccumulator(layout, P, m.opt.timestep, weight)
         arrival = np.full(P, np.nan)  # first time an eye is within ARRIVAL_M
         arrival_xy = np.full((P, 2), np.nan)
@@ -315,11 +317,9 @@ class _Lane:
                 targets = ctl.tick(body, sd[:, qpos], geometry)
             else:
                 targets = ctl.tick(*_sensed(body, sd[:, qpos], geometry, senses.at(t)))
-            if ev.yaw_ids.size:  # the hip yaws' targets beside the legs'; without the
-                # reflex, the stand's (as the single-body path leaves them)
-                targets = np.concatenate([targets, np.broadcast_to(
-                    ev.ctrl0[ev.yaw_ids], (P, ev.yaw_ids.size)) if ctl.yaw is None
-                    else ctl.yaw], axis=1)
+            if ev.yaw_ids.size:  # the hip yaws' targets beside the legs'
+                targets = np.concatenate([targets, held_yaw if ctl.yaw is None else ctl.yaw],
+                                         axis=1)
             if delayed:
                 past[t % RING] = targets
                 targets = past[(t - world.delay) % RING, everyone]

@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from controller.errors import ConfigError
-from sim.builder import DESTINATION_SITE, SIDES, STAND_KEY, YAW_SUFFIX, BuiltModel, joint_names
+from sim.builder import DESTINATION_SITE, STAND_KEY, YAW_NAMES, BuiltModel, joint_names
 from sim.model_file import load_model_file
 from sim.morphology import Morphology
 from sim.scenario import Scenario, World
@@ -60,7 +60,7 @@ def apply_to_spec(spec: mujoco.MjSpec, s: Scenario, morph: Morphology) -> None:
         if g.name == "ground":
             g.friction[0] *= s.ground_friction / morph.ground_friction
     # the hip yaws too, where the file has them: the built-in body scales them as the hips
-    legs = set(joint_names(morph)) | {f"{side}_{YAW_SUFFIX}" for side in SIDES}
+    legs = {*joint_names(morph), *YAW_NAMES}
     limit = {}
     for a in spec.actuators:
         if a.name not in legs:

@@ -20,9 +20,8 @@ from controller.errors import ConfigError, FileFormatError
 from sim.builder import (
     DESTINATION_SITE,
     EYE_SITES,
-    SIDES,
     STAND_KEY,
-    YAW_SUFFIX,
+    YAW_NAMES,
     BuiltModel,
     joint_names,
 )
@@ -94,11 +93,10 @@ def load_model_file(path: str | os.PathLike[str], morphology: Morphology, scale:
     # The controller writes ctrl in the leg joints' order, then the hip yaws' if the body
     # has them (sim/builder.py, hip_yaw), and nothing else.
     actuators = [model.actuator(i).name for i in range(model.nu)]
-    yaws = [f"{side}_{YAW_SUFFIX}" for side in SIDES]
-    if actuators not in (list(names), [*names, *yaws]):
+    if actuators not in (list(names), [*names, *YAW_NAMES]):
         wrong.append(f"its actuators are {', '.join(actuators)}; the controller drives "
                      f"exactly {', '.join(names)}, in that order (then "
-                     f"{', '.join(yaws)}, for a body with hip yaws)")
+                     f"{', '.join(YAW_NAMES)}, for a body with hip yaws)")
     for sensor, (kind, dim) in expected_sensors(names).items():
         s = model.sensor(sensor)
         if s.type != kind or s.dim != dim:
