@@ -194,3 +194,21 @@ def test_the_steering_reflex_takes_the_robust_tail_gait_to_goals_off_its_axis():
     _, on = episodes_on(tail, g.vector, steering, g.steps, goals)
     assert all(r["final_eye_distance_m"] > 3 * ARRIVAL_M for r in off)
     assert all(r["final_eye_distance_m"] <= ARRIVAL_M and not r["fell"] for r in on)
+
+
+def test_including_the_paper_scenario_puts_it_first_beside_the_drawn_ones():
+    from controller.errors import ConfigError
+    from trex.evolution import config_from_dict, generation_scenarios
+    from trex.scenarios import draw
+
+    cfg = config_from_dict({"scenarios": "goals", "scenarios_per_genome": 4, "seed": 3,
+                            "scenarios_include_paper": True})
+    for g in (0, 1):
+        got = generation_scenarios(cfg, g)
+        assert got[0] == Scenario() and len(got) == 4
+        assert got[1:] == draw("goals", 3, 3, "evolve", g)
+    assert generation_scenarios(cfg, 0)[1:] != generation_scenarios(cfg, 1)[1:]
+    for bad in ({"scenarios": "goals", "scenarios_per_genome": 1},
+                {"scenarios": "paper", "scenarios_per_genome": 3}):
+        with pytest.raises(ConfigError, match="scenarios_include_paper"):
+            config_from_dict({**bad, "scenarios_include_paper": True})

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,9 +38,12 @@ from trex.run_config import (
 )
 from trex.run_folder import Checkpoint, RunFolder
 
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
+
 __all__ = ["PRESETS", "QUICK", "EvolutionInterrupted", "EvolutionRun", "EvolveSummary",
            "Progress", "RunConfig", "config_from_dict", "default_out", "environment_workers",
-           "evolve", "load_config", "merge_settings"]
+           "evolve", "generation_scenarios", "load_config", "merge_settings"]
 
 
 def make_optimizer(cfg: RunConfig, lower: np.ndarray, upper: np.ndarray):
@@ -275,20 +279,25 @@ class EvolveSummary:
 Evaluation = Callable[[np.ndarray, int], tuple[np.ndarray, int]]
 
 
+def generation_scenarios(cfg: RunConfig, generation: int) -> list[Scenario]:
+    """Generation g's K scenarios, drawn from the run's seed and g (trex/scenarios.py,
+    purpose "evolve"): the same for every genome of g, new each g. With
+    scenarios_include_paper the first is the paper's and the other K − 1 are drawn."""
+    from trex.scenarios import Scenario, scenarios
+
+    if cfg.scenarios_include_paper:
+        return [Scenario(), *scenarios(cfg.scenarios, cfg.scenarios_per_genome - 1,
+                                       cfg.seed, "evolve", generation)]
+    return scenarios(cfg.scenarios, cfg.scenarios_per_genome, cfg.seed, "evolve", generation)
+
+
 def make_evaluation(cfg: RunConfig, address: str | None = None
                     ) -> tuple[Evaluation, Callable[[], None]]:
     """(genomes, generation → (selection scores, physics steps), close) on the configured
-    backend. With scenarios, generation g's K scenarios are drawn from the run's seed and
-    g (trex/scenarios.py, purpose "evolve"): the same for every genome of g, new each g."""
+    backend; with scenarios, generation g's are `generation_scenarios(cfg, g)`."""
     from sim.objective import step_checked
 
     over_scenarios = cfg.over_scenarios
-
-    def drawn(generation: int):
-        from trex.scenarios import scenarios
-
-        return scenarios(cfg.scenarios, cfg.scenarios_per_genome, cfg.seed, "evolve",
-                         generation)
 
     Scorer = Callable[[np.ndarray, int], tuple[np.ndarray, int]]
     first: Scorer
@@ -303,7 +312,8 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
 
         def on_ray(genomes: np.ndarray, generation: int, factor: int = 1
                    ) -> tuple[np.ndarray, int]:
-            chosen = [s.to_dict() for s in drawn(generation)] if over_scenarios else None
+            chosen = ([s.to_dict() for s in generation_scenarios(cfg, generation)]
+                      if over_scenarios else None)
             return remote(genomes, substeps_factor=factor, scenarios=chosen)
 
         first, closers = on_ray, [remote.close]
@@ -328,9 +338,9 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
 
         def local(which: int, genomes: np.ndarray, generation: int
                   ) -> tuple[np.ndarray, int]:
-            worlds = build_worlds(built.morphology, drawn(generation), built.scale,
-                                  built.spec.modelname, cfg.steps, substeps_factor=1 + which
-                                  ) if over_scenarios else None
+            worlds = build_worlds(built.morphology, generation_scenarios(cfg, generation),
+                                  built.scale, built.spec.modelname, cfg.steps,
+                                  substeps_factor=1 + which) if over_scenarios else None
             return scores(evs[which], genomes, cfg.objective, worlds, cfg.scenario_aggregate,
                           cfg.objective_weights)
 

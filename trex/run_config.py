@@ -24,8 +24,8 @@ except ModuleNotFoundError:  # Python 3.10
 
 IDENTITY = ("model", "scale", "optimizer", "population", "steps", "seed", "early_stop",
             "fall_rule", "objective", "objective_weights", "step_check", "servo_params",
-            "scenarios", "scenarios_per_genome", "scenario_aggregate", "init_genome",
-            "init_spread", "ga", "brain", "physics")
+            "scenarios", "scenarios_per_genome", "scenario_aggregate",
+            "scenarios_include_paper", "init_genome", "init_spread", "ga", "brain", "physics")
 
 
 @dataclass
@@ -51,6 +51,10 @@ class RunConfig:
     scenarios: str = "paper"
     scenarios_per_genome: int = 1
     scenario_aggregate: str = "mean"
+    # The first of the K is the paper's own scenario every generation (the other K − 1
+    # drawn): the figures a result is held to are then among the selected, not only goals
+    # whose turns decide most of the score.
+    scenarios_include_paper: bool = False
     # Start the population around this genome (±init_spread × the gene bound) instead of
     # at random: a robust gait grown from a paper one (optimizer rex).
     init_genome: str | None = None
@@ -120,8 +124,8 @@ def _field_types() -> dict[str, type]:
             "early_stop": bool, "fall_rule": str, "objective": str,
             "objective_weights": dict, "step_check": bool,
             "servo_params": str, "scenarios": str, "scenarios_per_genome": int,
-            "scenario_aggregate": str, "init_genome": str, "init_spread": float,
-            "backend": str, "ga": dict,
+            "scenario_aggregate": str, "scenarios_include_paper": bool,
+            "init_genome": str, "init_spread": float, "backend": str, "ga": dict,
             "brain": dict, "physics": dict}
 
 
@@ -201,6 +205,12 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
         check_spec(d["scenarios"])
     except TrexError as e:
         raise ConfigError(f"{at}{e}") from None
+    if d["scenarios_include_paper"] and (d["scenarios_per_genome"] < 2
+                                         or d["scenarios"] == "paper"):
+        raise ConfigError(f"{at}scenarios_include_paper puts the paper's scenario beside "
+                          f"drawn ones: it needs scenarios goals, robust or a file and "
+                          f"scenarios_per_genome ≥ 2, got {d['scenarios']!r} and "
+                          f"{d['scenarios_per_genome']}")
     if d["init_genome"] is not None and d["optimizer"] != "rex":
         raise ConfigError(f"{at}init_genome seeds the rex population; optimizer is "
                           f"{d['optimizer']!r}")

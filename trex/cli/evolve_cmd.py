@@ -18,13 +18,14 @@ FLAGS = {"population": "--population", "generations": "--generations", "steps": 
          "objective": "--objective", "step_check": "--step-check",
          "servo_params": "--servo-params", "scenarios": "--scenarios",
          "scenarios_per_genome": "--scenarios-per-genome",
-         "scenario_aggregate": "--scenario-aggregate", "init_genome": "--init",
+         "scenario_aggregate": "--scenario-aggregate",
+         "scenarios_include_paper": "--scenarios-include-paper", "init_genome": "--init",
          "init_spread": "--init-spread", "objective_weights": "--objective-weight",
          "physics": "--physics"}
 OVERRIDES = ("model", "population", "generations", "steps", "seed", "workers", "optimizer",
              "early_stop", "fall_rule", "objective", "step_check", "servo_params", "backend",
-             "scenarios", "scenarios_per_genome", "scenario_aggregate", "init_genome",
-             "init_spread")
+             "scenarios", "scenarios_per_genome", "scenario_aggregate",
+             "scenarios_include_paper", "init_genome", "init_spread")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -80,6 +81,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "drawn afresh each generation (default 1)")
     p.add_argument("--scenario-aggregate", choices=("mean", "mean-std", "worst"),
                    help="a genome's score over its K scenarios (default mean)")
+    p.add_argument("--scenarios-include-paper", action="store_true", default=None,
+                   help="the first of the K is the paper's scenario every generation, the "
+                        "other K − 1 drawn (the figures a result is held to are selected)")
     p.add_argument("--init", dest="init_genome", metavar="GENOME.npz",
                    help="start the population around this genome (rex), e.g. a paper gait "
                         "to make robust")
