@@ -42,6 +42,9 @@ INTS = st.sampled_from(["", "0", "-1", "3", "4", "2147483648", "9999999999999999
                         "1e3", "nan", "abc", "1.5", "-5"])
 FLOATS = st.sampled_from(["", "0", "-0", "-1", "nan", "inf", "-inf", "1e300", "1e-300",
                           "abc", "0.5", "1e9", "2"])
+PHYSICS = st.sampled_from(["", "=", "hip_yaw", "hip_yaw=1", "hip_yaw=true", "impratio=-1",
+                           "impratio=nan", "physics_substeps=0", "contact_solref=[0.001, 1]",
+                           "contact_solref=[1]", "bogus=1", "impratio=1e9"])
 NAMES = st.sampled_from(["", "tail", "biped", "rig", "trex", "TAIL", "tail "])
 
 
@@ -257,7 +260,8 @@ def command_cases(folder: Path) -> dict[str, tuple[list[str], dict[str, st.Searc
                              str(folder / "out.png"), str(folder / "out.gif")])
     return {
         "model": (["model", "--model", "tail", "--json"],
-                  {"--scale": FLOATS, "--model": NAMES, "--export": paths}),
+                  {"--scale": FLOATS, "--model": NAMES, "--export": paths,
+                   "--physics": PHYSICS}),
         "cpg": (["cpg", "--json"], {"--tr": FLOATS, "--ta": FLOATS, "--a": FLOATS,
                                     "--b": FLOATS, "--u": FLOATS, "--seconds": FLOATS,
                                     "--plot": paths}),

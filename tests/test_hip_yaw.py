@@ -214,3 +214,21 @@ def test_a_model_file_may_carry_the_yaws_after_the_legs(yawed, tmp_path):
     np.testing.assert_array_equal(yaw_actuators(loaded.model), [6, 7])
     with PopulationEvaluator(loaded, YAW_BRAIN, EpisodeSpec(steps=30)) as ev:
         assert np.isfinite(ev.evaluate(np.zeros((1, N_GENES))).fitness).all()
+
+
+def test_model_export_takes_a_runs_physics_and_the_hip_yaw(tmp_path, capsys):
+    import json
+
+    from sim.model_file import load_model_file
+    from sim.physics import apply_physics
+    from trex.cli import main
+
+    xml = tmp_path / "yawed.xml"
+    assert main(["model", "--model", "tail", "--physics", "hip_yaw=true", "--physics",
+                 "impratio=10", "--export", str(xml), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["nu"] == 8
+    loaded = load_model_file(xml, apply_physics(morphology("tail"), {"hip_yaw": True}), 1.0)
+    np.testing.assert_array_equal(yaw_actuators(loaded.model), [6, 7])
+    assert loaded.model.opt.impratio == 10
+    assert main(["model", "--model", "rig", "--physics", "hip_yaw=true"]) == 2
+    assert "six servos" in capsys.readouterr().err

@@ -61,12 +61,15 @@ def describe(built: BuiltModel) -> dict[str, Any]:
 
 
 def describe_model(model: str, scale: float | None = None,
-                   export: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """`trex model`: describe a variant; with `export`, also write it as MJCF (atomically)."""
+                   export: str | os.PathLike[str] | None = None,
+                   physics: dict[str, object] | None = None) -> dict[str, Any]:
+    """`trex model`: describe a variant, with `physics` (sim/physics.py: a run's own
+    settings, the hip yaw) set apart from its own; with `export`, also write it as MJCF
+    (atomically), the file `trex replay --model-file` reads."""
     check_scale(scale)
     if export is not None and os.path.splitext(str(export))[1].lower() != ".xml":
         raise ConfigError(f"export {str(export)!r}: the MJCF file name must end in .xml")
-    built = build_variant(model, scale=scale)
+    built = build_variant(model, scale=scale, physics=physics)
     if export is not None:
         write_text_atomic(export, built.spec.to_xml())
     return describe(built)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-FLAGS = {"scale": "--scale", "export": "--export", "model": "--model"}
+FLAGS = {"scale": "--scale", "export": "--export", "model": "--model", "physics": "--physics"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -15,13 +15,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="length scale, [0.001, 10] (default: the variant's own; 1.0 = full size)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--export", metavar="FILE.xml", help="write the compiled model as MJCF")
+    p.add_argument("--physics", action="append", metavar="FIELD=VALUE",
+                   help="a physics field set apart from the model's own, as trex evolve "
+                        "takes it (e.g. hip_yaw=true, impratio=10); repeatable")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from sim.physics import parse_setting
     from trex.models import describe_model
 
-    info = describe_model(args.model, scale=args.scale, export=args.export)
+    physics = dict(parse_setting(a) for a in args.physics or [])
+    info = describe_model(args.model, scale=args.scale, export=args.export, physics=physics)
     if args.json:
         print(json.dumps(info))
     elif args.export is None:
