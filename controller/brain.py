@@ -60,6 +60,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
     "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10),
+    "knee_unfold_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
     "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m",
@@ -127,6 +128,12 @@ class BrainConfig:
     # A gain: 1/ω of a single pair at 0.66 Hz (the coupled network runs slower, and its
     # swing switches faster than a sine, so the fold comes out larger than the swing).
     knee_lead_s: float = 0.24
+    # With knee_lead: the lead's fold rises at once and unfolds with this time constant
+    # (s), so the knee stays folded as the hip turns back and the foot comes down while
+    # the leg already retracts, instead of being thrown forward by the knee's extension
+    # (the biped's landing skid, docs/evolution.md). 0 = it unfolds as the protraction
+    # stops, as for every genome before it.
+    knee_unfold_s: float = 0.0
     # The balance reflex (docs/controller.md, "Balance"): both hips (the ankles taking it
     # back) + pitch_gain · (pitch − pitch_ref), pitch the sensed torso pitch (rad,
     # nose-down positive). The signs belong to the gait and were measured: the committed
@@ -321,6 +328,8 @@ class Controller:
         gh, gk = self.config.hip_gain * gain, self.config.knee_gain * gain
         self._hip_swing_gain = gh  # y × this is a hip's swing (y carries a per-row gain)
         self._knee_fold_gain = gk
+        tau = self.config.knee_unfold_s
+        self._unfold_decay = math.exp(-self.config.dt / tau) if tau else 0.0
         T = np.zeros((4 + len(_COLUMNS) + 1, 6))
         T[-1] = self.stance
         offset = 4 + _OFFSET
@@ -350,6 +359,7 @@ class Controller:
         self._sides_fixed = False
         self._any_mirrored = False
         self._last_swing: np.ndarray | None = None  # (2, P), for the knee's lead
+        self._held_fold = np.zeros((2, self.population))  # the lead's fold, knee_unfold_s
         # The hip yaw reflex's targets, (P, 2) left, right, rad: set by every tick when
         # yaw_gain is on, None otherwise (the body then has no yaw to drive).
         self.yaw: np.ndarray | None = None
@@ -478,6 +488,9 @@ class Controller:
         rate = np.maximum(self.parameters[:, _RATE], MIN_LEAD_RATE)
         fold *= (self.config.knee_lead_s / rate) / self.config.dt
         np.maximum(fold, 0.0, out=fold)
+        if self.config.knee_unfold_s:
+            np.maximum(fold, self._held_fold * self._unfold_decay, out=fold)
+            self._held_fold[:] = fold
         fold -= y[1::2]  # less the flexor's fold, which the plain map already gave
         fold *= self.config.knee_lead * self._knee_fold_gain
         change = fold.T

@@ -363,6 +363,30 @@ def test_the_knee_lead_folds_the_knee_while_the_hip_protracts_and_only_then():
         BrainConfig(knee_lead=1.5)
 
 
+def test_the_knee_unfolds_slowly_after_the_protraction_with_knee_unfold_s():
+    g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
+    ahead = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    tau = 0.2
+    fast = _controller(g, BrainConfig(knee_lead=1.0))
+    slow = _controller(g, BrainConfig(knee_lead=1.0, knee_unfold_s=tau))
+    a = np.array([fast.tick(ahead, STANCE)[0] for _ in range(600)])[-300:]
+    b = np.array([slow.tick(ahead, STANCE)[0] for _ in range(600)])[-300:]
+    np.testing.assert_array_equal(a[:, [0, 3]], b[:, [0, 3]])  # the hips are untouched
+    fold_a, fold_b = a[:, [1, 4]] - STANCE[[1, 4]], b[:, [1, 4]] - STANCE[[1, 4]]
+    assert np.all(fold_b >= fold_a - 1e-12)  # never less folded …
+    retracting = np.diff(a[:, [0, 3]], axis=0) > 1e-4
+    # … and still folded while the hip retracts, where the plain lead is straight
+    assert np.all(np.abs(fold_a[1:][retracting]) < 1e-9)
+    assert fold_b[1:][retracting].max() > 0.05
+    # once the fold stops rising it decays by exp(−dt/τ) a tick (below the knee's limit)
+    free = (b[:, [1, 4]] < np.asarray(LIMITS.upper)[[1, 4]]).all(axis=1)
+    ratio = fold_b[1:] / np.where(fold_b[:-1] > 0.05, fold_b[:-1], np.nan)
+    decaying = retracting & free[1:, None] & free[:-1, None] & np.isfinite(ratio)
+    np.testing.assert_allclose(ratio[decaying], math.exp(-BrainConfig().dt / tau), rtol=1e-9)
+    with pytest.raises(ConfigError, match="knee_unfold_s"):
+        BrainConfig(knee_unfold_s=-1.0)
+
+
 def test_the_knee_lead_follows_the_steered_hip_even_when_its_swing_reverses():
     g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
     steer = BrainConfig(knee_lead=1.0, steer_gain=-4.0, steer_max=1.3)
