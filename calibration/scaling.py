@@ -26,13 +26,14 @@ def adapt_brain(brain: BrainConfig, from_scale: float, to_scale: float) -> Brain
     times ÷ √(from/to), distances × to.
 
     The reflexes' times are the knee lead's gain (the fold per unit of the hip's swing
-    rate), the balance reflex's rate gain (hip per unit of pitch rate) and its filter:
-    on a body whose gait runs k times faster every rate is k times larger, so each is ÷ k
-    for the same fold, the same hip change and the same phase lag. The start ramp stays
-    a safety blend in wall-clock seconds."""
+    rate) and its unfold time constant, the balance reflex's rate gain (hip per unit of
+    pitch rate) and its filter: on a body whose gait runs k times faster every rate is k
+    times larger, so each is ÷ k for the same fold, the same hip change and the same
+    phase lag. The start ramp stays a safety blend in wall-clock seconds."""
     k = time_factor(from_scale, to_scale)
     return dataclasses.replace(brain, t_r=brain.t_r * k, t_a=brain.t_a * k,
                                knee_lead_s=brain.knee_lead_s / k,
+                               knee_unfold_s=brain.knee_unfold_s / k,
                                pitch_rate_gain=brain.pitch_rate_gain / k,
                                pitch_rate_s=brain.pitch_rate_s / k,
                                distance_scale_m=DISTANCE_NORM_M * to_scale)

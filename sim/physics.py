@@ -90,6 +90,10 @@ def apply_physics(m: Morphology, physics: dict[str, object], where: str = "physi
     if out.hip_yaw and out.servo is not None:
         raise ConfigError(f"{where}.hip_yaw adds a yaw joint to each hip; model {m.name!r} "
                           f"has six servos, one per leg joint, and none for it (drop it)")
+    if out.servo is not None and out.target_timeconst_s != m.target_timeconst_s:
+        raise ConfigError(f"{where}.target_timeconst_s filters the position actuators' "
+                          f"targets; model {m.name!r}'s servos follow their goal with "
+                          f"their own loop (drop it)")
     # MuJoCo quietly raises a contact time constant under two timesteps to two: refuse it
     # rather than run a ground other than the one asked for.
     if out.contact_solref[0] < 2 * out.timestep:

@@ -157,9 +157,11 @@ def test_froude_scaling_of_time_and_the_brain():
     assert b.distance_scale_m == pytest.approx(0.75)
     assert b.a == BrainConfig().a  # shape parameters unchanged
     # the reflexes' times run √20 faster too; gains without a time in them do not change
-    r = adapt_brain(BrainConfig(knee_lead=1.0, pitch_gain=0.3, pitch_rate_gain=-0.2,
-                                pitch_rate_s=0.3, steer_gain=2.0), 1.0, 0.05)
+    r = adapt_brain(BrainConfig(knee_lead=1.0, knee_unfold_s=0.2, pitch_gain=0.3,
+                                pitch_rate_gain=-0.2, pitch_rate_s=0.3, steer_gain=2.0),
+                    1.0, 0.05)
     assert r.knee_lead_s == pytest.approx(0.24 / math.sqrt(20))
+    assert r.knee_unfold_s == pytest.approx(0.2 / math.sqrt(20))
     assert r.pitch_rate_gain == pytest.approx(-0.2 / math.sqrt(20))
     assert r.pitch_rate_s == pytest.approx(0.3 / math.sqrt(20))
     assert (r.pitch_gain, r.steer_gain, r.knee_lead, r.ramp_s) == (0.3, 2.0, 1.0, 1.0)

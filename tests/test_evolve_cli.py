@@ -335,3 +335,5 @@ def test_servo_params_refuse_a_genome_with_its_own_physics(tmp_path, capsys):
                  "--generations", "1", "--physics", "target_timeconst_s=0.02",
                  "--out", str(tmp_path / "x")]) == 2
     assert "own loop" in capsys.readouterr().err
+    assert main(["model", "--model", "rig", "--physics", "target_timeconst_s=0.02"]) == 2
+    assert "own loop" in capsys.readouterr().err

@@ -186,10 +186,6 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     d["physics"] = {k: v for k, v in physics.items()
                     if (tuple(v) if isinstance(v, list) else v) != getattr(body, k)}
     apply_physics(body, d["physics"], f"{at}physics")  # the pair as a whole (solref ≥ 2 steps)
-    if body.servo is not None and "target_timeconst_s" in d["physics"]:
-        raise ConfigError(f"{at}physics.target_timeconst_s filters the position actuators' "
-                          f"targets; model {d['model']}'s servos follow their goal with "
-                          f"their own loop (drop it)")
     if d["servo_params"] is not None and d["model"] != "rig":
         raise ConfigError(f"{at}servo_params sets the rig's servos; model is {d['model']!r}")
     if d["servo_params"] is not None and d["physics"]:
