@@ -177,6 +177,10 @@ class BrainConfig:
                 raise ConfigError(f"brain.ranges.{name} must be two numbers in "
                                   f"[{-RANGE_LIMIT:g}, {RANGE_LIMIT:g}], low < high, got "
                                   f"{[_short(x) for x in r]}")
+        if self.knee_unfold_s and not self.knee_lead:
+            # it shapes the lead's fold; alone it would be a setting that silently does nothing
+            raise ConfigError(f"brain.knee_unfold_s = {self.knee_unfold_s} needs the knee "
+                              "lead: set brain.knee_lead above 0, or knee_unfold_s to 0")
         if len(self.outputs) != 4 or len(set(self.outputs)) != 4:
             raise ConfigError(f"outputs must name 4 distinct parameters, got {self.outputs}")
         for name in (*self.outputs, *self.ranges):

@@ -385,6 +385,8 @@ def test_the_knee_unfolds_slowly_after_the_protraction_with_knee_unfold_s():
     np.testing.assert_allclose(ratio[decaying], math.exp(-BrainConfig().dt / tau), rtol=1e-9)
     with pytest.raises(ConfigError, match="knee_unfold_s"):
         BrainConfig(knee_unfold_s=-1.0)
+    with pytest.raises(ConfigError, match="needs the knee lead"):
+        BrainConfig(knee_unfold_s=0.2)  # without knee_lead it would do nothing
 
 
 def test_the_knee_lead_follows_the_steered_hip_even_when_its_swing_reverses():
