@@ -15,7 +15,9 @@ contact):
 - slip is the horizontal speed of the foot's material at its load centroid
   (v_sole + ω × (centroid − sole)), integrated over the loaded substeps: a foot rolling
   onto its toes does not slip, a foot sliding does;
-- positive work is Σ max(τ·q̇, 0) over the actuated joints and substeps.
+- positive work is Σ max(τ·q̇, 0) over the actuated joints and substeps;
+- the peak ground force is the largest total vertical force in a substep from SETTLE_S
+  on (before it the body lands from its start height).
 """
 
 from __future__ import annotations
@@ -38,6 +40,13 @@ SOLES = ("left_sole", "right_sole")
 BODY, TAIL = GROUPS.index("head_neck_torso"), GROUPS.index("tail")
 LOADED_BW = 0.05  # a foot carries weight when its vertical force exceeds 5 % of body weight
 SWING_S = 0.1  # a touchdown ends at least this long off the ground (else it is a bounce)
+# Every body starts 10 mm above the ground (sim/builder.py) and lands on it in its first
+# 0.1 s: standing, 2.2 (tail), 2.6 (biped), 2.65 (anatomical) body weights in ticks 3–5,
+# within 1.3 by 0.25 s (docs/model.md, "The start's drop"). That is the start, not a
+# footfall, and it would put the anatomical model above issue 14's 2.5 whatever its gait.
+# The peak ground force counts from SETTLE_S on; everything else from the first tick.
+SETTLE_S = 0.25
+SETTLE_TICKS = round(SETTLE_S / CONTROL_DT)
 GRAVITY = 9.81
 
 
@@ -52,6 +61,7 @@ class ContactSummary(NamedTuple):
     vertical_impulse_n_s: np.ndarray  # (P, len(GROUPS))
     forward_impulse_n_s: np.ndarray  # (P, len(GROUPS)); > 0 pushes towards +x
     peak_ground_force_n: np.ndarray  # (P,) the largest total vertical force in a substep
+    # from SETTLE_S on
     body_touch_time_s: np.ndarray  # (P,) head, neck or torso first on the ground; NaN never
     tail_touch_time_s: np.ndarray  # (P,)
     foot_slip_m: np.ndarray  # (P, 2) left, right: loaded material travel
@@ -151,7 +161,9 @@ class ContactAccumulator:
         self.vertical[rows] += sums[:, 2 * G:] * self.h
         forward = sums[:, G:2 * G] * self.h
         self.forward[rows] += forward
-        self.peak[rows] = np.maximum(self.peak[rows], x[..., 2 * S:].sum(axis=2).max(axis=1))
+        if tick >= SETTLE_TICKS:
+            self.peak[rows] = np.maximum(self.peak[rows],
+                                         x[..., 2 * S:].sum(axis=2).max(axis=1))
         w = np.ones(len(x), dtype=bool) if walking is None else walking
         # np.where, not × w: a NaN in a tick that is not walking must not count.
         self.walking_forward[rows] += np.where(w[:, None], forward, 0.0)

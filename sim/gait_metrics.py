@@ -28,7 +28,7 @@ import numpy as np
 
 from controller.brain import CONTROL_DT
 from sim.builder import BuiltModel
-from sim.contacts import GROUPS, LOADED_BW, SWING_S, body_weight_n
+from sim.contacts import GROUPS, LOADED_BW, SETTLE_TICKS, SWING_S, body_weight_n
 from sim.gait import ARRIVAL_M, walking_window
 from sim.readout import SensorLayout
 
@@ -118,7 +118,8 @@ def gait_metrics(built: BuiltModel, states: np.ndarray, sensordata: np.ndarray,
                     v = vel6[3:] + np.cross(vel6[:3], c.pos - d.geom_xpos[other])
                     step_fz[j] += fz
                     step_fv[j] += fz * v[:2]
-            peak = max(peak, total)
+            if k >= SETTLE_TICKS:
+                peak = max(peak, total)
             # The foot's slip speed: the force-weighted mean of its contact points'
             # velocities, which for a rigid foot is the velocity at its load centroid.
             for j in range(len(feet)):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import trex
+from controller.brain import CONTROL_DT
 from trex.cli import main
 
 
@@ -34,6 +35,32 @@ def test_figures_are_in_their_ranges(tail):
     assert g["peak_ground_force_bw"] >= 1 and g["deepest_penetration_m"] >= 0
     assert g["mean_speed_m_s"] == pytest.approx(g["distance_m"] / 20.0)
     assert g["cadence_steps_s"] > 0 and g["mechanical_cost_of_transport"] > 0
+
+
+def test_the_start_drop_is_not_the_peak_ground_force():
+    """Each body starts 10 mm up and lands in its first 0.1 s at over 2.5 body weights
+    (the anatomical one standing); the peak counts from SETTLE_S, when that is over."""
+    import mujoco
+
+    from sim.contacts import SETTLE_TICKS, body_weight_n
+    from sim.variants import build_variant
+
+    m = build_variant("anatomical").model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    total, f6 = [], np.zeros(6)
+    for _ in range(SETTLE_TICKS * round(CONTROL_DT / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        normal = 0.0
+        for i in range(d.ncon):  # only the feet touch: every contact is with the ground
+            mujoco.mj_contactForce(m, d, i, f6)
+            normal += f6[0]  # the contact frame's first axis is its normal
+        total.append(normal)
+    assert max(total) / body_weight_n(m) > 2.5  # the drop, in the settling window
+    r = trex.replay("results/knee-lead/anatomical/best.npz", steps=2 * SETTLE_TICKS,
+                    audit=True).to_dict()
+    for figures in (r["gait"], r["gait_audit"]):
+        assert 0.9 < figures["peak_ground_force_bw"] < 1.5  # standing, still in the ramp
 
 
 def test_replay_prints_the_gait(capsys):
