@@ -10,7 +10,8 @@ says, part by part, before it is compiled:
 - the leg actuators: stiffness and torque limit × actuator_scale, their damping and the leg
   joints' × damping_scale; each leg joint's dry friction gains joint_friction × its
   (scaled) torque limit;
-- the ground's sliding friction × ground_friction ÷ the model's nominal;
+- the ground's sliding friction × ground_friction ÷ the model's nominal, and its contact
+  time constant (solref[0], where positive) × ground_timeconst_scale;
 - the destination: the file's own, turned by the bearing about the start (the stand
   keyframe's root over the origin, as the export writes it; a file that moves it is
   refused) and moved along its line to distance_m ÷ the nominal 15 m of it. The `paper`
@@ -59,6 +60,8 @@ def apply_to_spec(spec: mujoco.MjSpec, s: Scenario, morph: Morphology) -> None:
                 g.mass *= k
         if g.name == "ground":
             g.friction[0] *= s.ground_friction / morph.ground_friction
+            if s.ground_timeconst_scale != 1.0 and g.solref[0] > 0:  # > 0: a time constant
+                g.solref[0] *= s.ground_timeconst_scale
     # the hip yaws too, where the file has them: the built-in body scales them as the hips
     legs = {*joint_names(morph), *YAW_NAMES}
     limit = {}

@@ -1,11 +1,12 @@
 """One scenario: everything an episode can vary, and the `World` the evaluator runs it in.
 
 A `Scenario` fixes the destination, the body (mass per part, actuator strength and
-damping, joint friction), the ground's friction, the controller's world (noise on what it
-sees, a control delay), the start (heading and pose) and a push. `apply` turns its body,
-ground and destination into a morphology; `World.of` adds what happens around the model:
-the start state, the noise the controller's senses carry tick by tick, the delay and the
-push. Sets of scenarios, their ranges and files are trex/scenarios.py's.
+damping, joint friction), the ground's friction and softness, the controller's world
+(noise on what it sees, a control delay), the start (heading and pose) and a push.
+`apply` turns its body, ground and destination into a morphology; `World.of` adds what
+happens around the model: the start state, the noise the controller's senses carry tick
+by tick, the delay and the push. Sets of scenarios, their ranges and files are
+trex/scenarios.py's.
 
 Units are the full-size animal's: distances and push speeds are scaled by the model's size
 when applied (length × s, speed × √s by Froude similarity), so one scenario means the same
@@ -41,6 +42,10 @@ class Scenario:
     damping_scale: float = 1.0  # the actuators' and joints' damping
     joint_friction: float = 0.0  # dry friction of each leg joint, × its torque limit
     ground_friction: float = 1.0
+    # × the ground contact's time constant (solref[0]): 2 is a ground four times softer.
+    # The contact model is a guess at a foot pad (docs/model.md), so a gait's figures
+    # should hold over a band of it, not at one setting (docs/scenarios.md).
+    ground_timeconst_scale: float = 1.0
     eye_distance_noise: float = 0.0  # s.d. of each eye's distance reading, × the distance
     eye_angle_noise_deg: float = 0.0  # s.d. of each eye's bearing reading
     attitude_noise_deg: float = 0.0  # s.d. of the pitch and roll the controller is given
@@ -81,6 +86,8 @@ def apply(morph: Morphology, s: Scenario) -> Morphology:
         foot_mass=morph.foot_mass * s.leg_mass_scale,
         metatarsus_mass=morph.metatarsus_mass * s.leg_mass_scale,
         joints=joints, ground_friction=s.ground_friction,
+        contact_solref=(morph.contact_solref[0] * s.ground_timeconst_scale,
+                        morph.contact_solref[1]),
         joint_friction=s.joint_friction,
         destination_distance_m=s.distance_m, destination_bearing_deg=s.bearing_deg)
 

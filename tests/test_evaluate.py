@@ -42,6 +42,9 @@ def test_evaluate_reports_rows_and_an_interval(capsys, tmp_path):
                  "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["episodes"] == 2 and len(r["rows"]) == 2
+    for row in r["rows"]:  # each world's own gait figures
+        assert row["gait"]["distance_m"] == pytest.approx(row["distance_m"])
+        assert row["gait"]["peak_ground_force_bw"] > 0.9
     lo, hi = r["success_interval_95"]
     assert 0 <= lo <= r["success_rate"] <= hi <= 1
     assert r["rows"][1]["scenario"]["bearing_deg"] == 30.0
@@ -177,6 +180,36 @@ def test_evaluate_on_a_model_file_applies_each_scenario_to_the_file(tmp_path, ca
     # The scenarios did something: the 30° goal is nearer and off the axis.
     assert built_in["rows"][0]["final_eye_distance_m"] < built_in["rows"][3][
         "final_eye_distance_m"] - 1.0
+
+
+def test_a_softer_ground_lets_the_standing_feet_sink_deeper(tmp_path):
+    """ground_timeconst_scale × the ground contact's time constant, on a built-in model and
+    on its exported file alike; standing, k = 2 (a ground four times softer) sinks the
+    feet about four times deeper."""
+    import mujoco
+
+    from sim.builder import build_spec
+    from sim.file_scenario import apply_to_spec
+    from sim.variants import morphology
+
+    m = morphology("biped")
+    soft = Scenario(ground_timeconst_scale=2.0)
+    xml = tmp_path / "biped.xml"
+    assert main(["model", "--model", "biped", "--export", str(xml)]) == 0
+    spec = mujoco.MjSpec.from_file(str(xml))
+    apply_to_spec(spec, soft, m)
+    from_file = spec.compile()
+    sink = []
+    for k, model in ((1.0, build_spec(m).model), (2.0, build_spec(apply(m, soft)).model),
+                     (2.0, from_file)):
+        assert model.geom_solref[model.geom("ground").id][0] == pytest.approx(
+            k * m.contact_solref[0])
+        d = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, d, 0)
+        mujoco.mj_step(model, d, round(2.0 / model.opt.timestep))  # 2 s: settled
+        sink.append(-min(d.contact[i].dist for i in range(d.ncon)))
+    assert 3.0 < sink[1] / sink[0] < 5.0
+    assert sink[2] == pytest.approx(sink[1], rel=0.05)
 
 
 def test_a_file_scenario_scales_the_files_own_masses_by_part(tmp_path):

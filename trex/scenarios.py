@@ -34,7 +34,7 @@ RANGES: dict[str, tuple[float, float]] = {
     "torso_mass_scale": (0.2, 5.0), "tail_mass_scale": (0.2, 5.0),
     "leg_mass_scale": (0.2, 5.0), "actuator_scale": (0.2, 5.0),
     "damping_scale": (0.0, 10.0), "joint_friction": (0.0, 0.5),
-    "ground_friction": (0.05, 3.0),
+    "ground_friction": (0.05, 3.0), "ground_timeconst_scale": (0.5, 5.0),
     "eye_distance_noise": (0.0, 0.5), "eye_angle_noise_deg": (0.0, 30.0),
     "attitude_noise_deg": (0.0, 30.0), "joint_noise_deg": (0.0, 10.0),
     "delay_ticks": (0, MAX_DELAY_TICKS),
