@@ -103,7 +103,9 @@ def _rows(r, steps: int, scale: float, chosen: list[Scenario]) -> list[dict[str,
                     "distance_m": float(r.gait.distance_m[i]),
                     # What touched the ground first, and when (None: never): a fall's cause.
                     "body_touch_time_s": rep["contacts"]["body_touch_time_s"],
-                    "tail_touch_time_s": rep["contacts"]["tail_touch_time_s"]})
+                    "tail_touch_time_s": rep["contacts"]["tail_touch_time_s"],
+                    # the gait's figures in this world, as `trex replay --json` gives them
+                    "gait": rep["gait"]})
     return out
 
 
