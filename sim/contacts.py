@@ -60,8 +60,7 @@ class ContactSummary(NamedTuple):
 
     vertical_impulse_n_s: np.ndarray  # (P, len(GROUPS))
     forward_impulse_n_s: np.ndarray  # (P, len(GROUPS)); > 0 pushes towards +x
-    peak_ground_force_n: np.ndarray  # (P,) the largest total vertical force in a substep
-    # from SETTLE_S on
+    peak_ground_force_n: np.ndarray  # (P,) the largest total vertical force, from SETTLE_S
     body_touch_time_s: np.ndarray  # (P,) head, neck or torso first on the ground; NaN never
     tail_touch_time_s: np.ndarray  # (P,)
     foot_slip_m: np.ndarray  # (P, 2) left, right: loaded material travel

@@ -60,7 +60,7 @@ def apply_to_spec(spec: mujoco.MjSpec, s: Scenario, morph: Morphology) -> None:
                 g.mass *= k
         if g.name == "ground":
             g.friction[0] *= s.ground_friction / morph.ground_friction
-            if s.ground_timeconst_scale != 1.0 and g.solref[0] > 0:  # > 0: a time constant
+            if g.solref[0] > 0:  # a time constant (negative: stiffness and damping)
                 g.solref[0] *= s.ground_timeconst_scale
     # the hip yaws too, where the file has them: the built-in body scales them as the hips
     legs = {*joint_names(morph), *YAW_NAMES}
