@@ -62,7 +62,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10),
     "knee_unfold_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
-    "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10)}
+    "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10),
+    "yaw_deadband": (0, 1.0)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m",
             "knee_lead_s", "pitch_rate_s")
 FLAGS = ("mirror_right_turns",)
@@ -153,6 +154,10 @@ class BrainConfig:
     # every genome before it, and every body without the joints.
     yaw_gain: float = 0.0
     yaw_max: float = 2.0
+    # … with θ̄ shrunk towards 0 by this much (rad): a goal within it of dead ahead turns no
+    # leg, so a straight walk's own heading wobble does not twist its planted feet. 0 = the
+    # reflex acts on every bearing, as for every genome before it.
+    yaw_deadband: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -470,7 +475,10 @@ class Controller:
         if skew is not None:
             swing = swing * (1.0 + _LEFT_RIGHT.T * skew[:, None])
         c = self.config
-        turn = np.clip(c.yaw_gain * self.steering_bearing(geometry), -c.yaw_max, c.yaw_max)
+        bearing = self.steering_bearing(geometry)
+        if c.yaw_deadband:
+            bearing = np.sign(bearing) * np.maximum(0.0, np.abs(bearing) - c.yaw_deadband)
+        turn = np.clip(c.yaw_gain * bearing, -c.yaw_max, c.yaw_max)
         return swing * turn[:, None]
 
     def _lead_knees(self, targets: np.ndarray, y: np.ndarray,

@@ -96,6 +96,24 @@ def test_the_reflex_is_the_commanded_hip_swing_times_the_clipped_turn(yawed):
     assert np.abs(ctl.yaw).max() > 0.01
 
 
+def test_a_deadband_leaves_a_goal_near_ahead_unturned_and_shrinks_the_rest(yawed):
+    band = dataclasses.replace(YAW_BRAIN, yaw_deadband=0.1)
+    q = np.asarray(yawed.model.key(STAND_KEY).ctrl)[None, :6]
+    for bearing, turned in ((0.08, False), (-0.08, False), (0.3, True), (-0.3, True)):
+        ctl, plain = _controllers(band, yawed), _controllers(YAW_BRAIN, yawed)
+        for _ in range(90):
+            ctl.tick(_body(bearing), q)
+            plain.tick(_body(bearing), q)
+        if not turned:
+            assert np.all(ctl.yaw == 0.0) and np.abs(plain.yaw).max() > 0.01
+        else:  # 3 × (0.3 − 0.1) against 3 × 0.3, both under yaw_max; same swing
+            seen = ctl.steering_bearing(eye_geometry(_body(bearing)))[0]
+            ratio = (abs(seen) - 0.1) / abs(seen)
+            np.testing.assert_allclose(ctl.yaw, plain.yaw * ratio, rtol=1e-9)
+    with pytest.raises(ConfigError, match="yaw_deadband"):
+        BrainConfig(yaw_gain=3.0, yaw_deadband=1.5)
+
+
 def test_with_the_skew_reflex_on_the_yaw_follows_the_skewed_swing(yawed):
     brain = dataclasses.replace(YAW_BRAIN, steer_gain=1.0, steer_max=0.5)
     ctl = _controllers(brain, yawed)
