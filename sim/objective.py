@@ -23,7 +23,7 @@ import numpy as np
 from sim.builder import BuiltModel, build_spec
 from sim.contacts import GROUPS
 from sim.evaluator import EpisodeResult, PopulationEvaluator
-from sim.scenario import World
+from sim.scenario import Scenario, World
 
 OBJECTIVES = ("paper", "gait", "walk")
 SLIP_PER_DISTANCE = 0.10
@@ -101,6 +101,13 @@ def half_step(built: BuiltModel) -> BuiltModel:
 
 
 AGGREGATES = ("mean", "mean-std", "worst")
+# Where a gait/walk objective's shortfalls count over scenarios: in every episode, or only in
+# the paper's own scenario (a run with scenarios_include_paper), the others scored by E
+# alone. The figures a result is held to are the paper scenario's (issue 14); a turn
+# towards a goal 40° off may slip and slow as a turning animal does, and holding every
+# turn to a straight walk's speed made evolution trade the straight walk's figures for
+# the turns' (docs/evolution.md, "Figures on the straight walk").
+FIGURES_ON = ("every", "paper")
 
 
 def aggregate(per_episode: np.ndarray, k: int, how: str = "mean") -> np.ndarray:
@@ -119,15 +126,23 @@ def aggregate(per_episode: np.ndarray, k: int, how: str = "mean") -> np.ndarray:
 
 def scores(ev: PopulationEvaluator, genomes: np.ndarray, objective: str,
            worlds: Sequence[World] | None = None, how: str = "mean",
-           shortfall_weights: Mapping[str, float] | None = None
+           shortfall_weights: Mapping[str, float] | None = None, figures_on: str = "every"
            ) -> tuple[np.ndarray, int]:
     """(selection scores, physics steps) of `genomes` on one evaluator; with `worlds`,
-    each genome's score aggregated over them (`aggregate`)."""
+    each genome's score aggregated over them (`aggregate`), the shortfalls counted where
+    `figures_on` says (FIGURES_ON)."""
+    if figures_on not in FIGURES_ON:
+        raise ValueError(f"figures_on must be one of {FIGURES_ON}, got {figures_on!r}")
     r = ev.evaluate(genomes, worlds)
     m = ev.built.morphology
     per = selection_score(r, objective, m.fitness_weights, ev.episode.steps, ev.built.scale,
                           m.tail_may_touch, shortfall_weights)
-    return (aggregate(per, len(worlds), how) if worlds else per), r.physics_steps
+    if not worlds:
+        return per, r.physics_steps
+    if figures_on == "paper":
+        paper = np.array([w.scenario == Scenario() for w in worlds])
+        per = np.where(np.tile(paper, len(per) // len(worlds)), per, r.fitness)
+    return aggregate(per, len(worlds), how), r.physics_steps
 
 
 STEP_CHECK_FRACTION = 0.2

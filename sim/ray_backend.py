@@ -15,7 +15,7 @@ from controller.errors import ConfigError
 def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_stop: bool,
                     fall_rule: str, objective: str, aggregate: str, substeps_factor: int,
                     scenarios: list[dict] | None, shortfall_weights: dict | None,
-                    physics: dict, genomes: np.ndarray) -> tuple[np.ndarray, int]:
+                    physics: dict, figures_on: str, genomes: np.ndarray) -> tuple[np.ndarray, int]:
     from controller.brain import brain_from_dict
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from sim.objective import half_step, scores
@@ -30,7 +30,8 @@ def _evaluate_chunk(model: str, scale: float, brain: dict, steps: int, early_sto
         worlds = None if scenarios is None else build_worlds(  # halved here, once
             nominal.morphology, [Scenario(**d) for d in scenarios], built.scale,
             built.spec.modelname, steps, substeps_factor)
-        return scores(ev, genomes, objective, worlds, aggregate, shortfall_weights)
+        return scores(ev, genomes, objective, worlds, aggregate, shortfall_weights,
+                      figures_on)
 
 
 class RayEvaluation:
@@ -40,7 +41,8 @@ class RayEvaluation:
                  fall_rule: str = "contact", objective: str = "paper",
                  address: str | None = None, num_cpus: int | None = None,
                  chunks: int | None = None, aggregate: str = "mean",
-                 shortfall_weights: dict | None = None, physics: dict | None = None):
+                 shortfall_weights: dict | None = None, physics: dict | None = None,
+                 figures_on: str = "every"):
         try:
             import ray
         except ImportError:
@@ -59,6 +61,7 @@ class RayEvaluation:
         self.args = (model, scale, brain, steps, early_stop, fall_rule, objective, aggregate)
         self.weights = dict(shortfall_weights or {})
         self.physics = dict(physics or {})
+        self.figures_on = figures_on
         self.chunks = chunks or max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def __call__(self, genomes: np.ndarray, substeps_factor: int = 1,
@@ -67,7 +70,7 @@ class RayEvaluation:
         over all of them (every chunk runs its genomes on all the scenarios)."""
         parts = np.array_split(np.asarray(genomes, dtype=float), min(self.chunks, len(genomes)))
         refs = [self.remote.remote(*self.args, substeps_factor, scenarios, self.weights,
-                                   self.physics, part)
+                                   self.physics, self.figures_on, part)
                 for part in parts if len(part)]
         results = self.ray.get(refs)
         return (np.concatenate([f for f, _ in results]), int(sum(s for _, s in results)))

@@ -212,3 +212,32 @@ def test_including_the_paper_scenario_puts_it_first_beside_the_drawn_ones():
                 {"scenarios": "paper", "scenarios_per_genome": 3}):
         with pytest.raises(ConfigError, match="scenarios_include_paper"):
             config_from_dict({**bad, "scenarios_include_paper": True})
+
+
+def test_figures_on_paper_holds_only_the_paper_scenario_to_the_gait_figures():
+    from controller.brain import BrainConfig
+    from controller.errors import ConfigError
+    from controller.genome import N_GENES
+    from sim.objective import scores, selection_score
+    from trex.evolution import config_from_dict
+
+    b = built("tail")
+    genomes = np.random.default_rng(5).uniform(-2, 2, (3, N_GENES))
+    chosen = [draw("goals", 1, 0, "evolve", 0)[0], Scenario(),
+              draw("goals", 1, 1, "evolve", 0)[0]]
+    worlds = build_worlds(b.morphology, chosen, 1.0, "tail", 60)
+    with PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=60)) as ev:
+        r = ev.evaluate(genomes, worlds)
+        every, _ = scores(ev, genomes, "walk", worlds)
+        paper, _ = scores(ev, genomes, "walk", worlds, figures_on="paper")
+    m = b.morphology
+    walk = selection_score(r, "walk", m.fitness_weights, 60, 1.0, m.tail_may_touch).reshape(3, 3)
+    e = r.fitness.reshape(3, 3)
+    assert (walk < e).all()  # a one-second episode misses the speed figure at least
+    np.testing.assert_allclose(every, walk.mean(axis=1))
+    np.testing.assert_allclose(paper, (e[:, 0] + walk[:, 1] + e[:, 2]) / 3)
+    with pytest.raises(ConfigError, match="figures_on"):
+        config_from_dict({"scenarios": "goals", "scenarios_per_genome": 3, "objective": "walk",
+                          "figures_on": "paper"})  # without the paper scenario among them
+    with pytest.raises(ConfigError, match="figures_on must be one of"):
+        config_from_dict({"figures_on": "some"})

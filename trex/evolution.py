@@ -308,7 +308,8 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
         remote = RayEvaluation(cfg.model, cfg.scale, cfg.brain, cfg.steps, cfg.early_stop,
                                fall_rule=cfg.fall_rule, objective=cfg.objective,
                                address=address, aggregate=cfg.scenario_aggregate,
-                               shortfall_weights=cfg.objective_weights, physics=cfg.physics)
+                               shortfall_weights=cfg.objective_weights, physics=cfg.physics,
+                               figures_on=cfg.figures_on)
 
         def on_ray(genomes: np.ndarray, generation: int, factor: int = 1
                    ) -> tuple[np.ndarray, int]:
@@ -342,7 +343,7 @@ def make_evaluation(cfg: RunConfig, address: str | None = None
                                   built.scale, built.spec.modelname, cfg.steps,
                                   substeps_factor=1 + which) if over_scenarios else None
             return scores(evs[which], genomes, cfg.objective, worlds, cfg.scenario_aggregate,
-                          cfg.objective_weights)
+                          cfg.objective_weights, cfg.figures_on)
 
         def first(genomes: np.ndarray, generation: int) -> tuple[np.ndarray, int]:
             return local(0, genomes, generation)

@@ -25,7 +25,8 @@ except ModuleNotFoundError:  # Python 3.10
 IDENTITY = ("model", "scale", "optimizer", "population", "steps", "seed", "early_stop",
             "fall_rule", "objective", "objective_weights", "step_check", "servo_params",
             "scenarios", "scenarios_per_genome", "scenario_aggregate",
-            "scenarios_include_paper", "init_genome", "init_spread", "ga", "brain", "physics")
+            "scenarios_include_paper", "figures_on", "init_genome", "init_spread", "ga", "brain",
+            "physics")
 
 
 @dataclass
@@ -55,6 +56,9 @@ class RunConfig:
     # drawn): the figures a result is held to are then among the selected, not only goals
     # whose turns decide most of the score.
     scenarios_include_paper: bool = False
+    # gait/walk with scenarios_include_paper: "paper" counts the shortfalls in the paper's
+    # scenario only, the drawn ones scored by E (sim/objective.py FIGURES_ON).
+    figures_on: str = "every"
     # Start the population around this genome (±init_spread × the gene bound) instead of
     # at random: a robust gait grown from a paper one (optimizer rex).
     init_genome: str | None = None
@@ -124,7 +128,7 @@ def _field_types() -> dict[str, type]:
             "early_stop": bool, "fall_rule": str, "objective": str,
             "objective_weights": dict, "step_check": bool,
             "servo_params": str, "scenarios": str, "scenarios_per_genome": int,
-            "scenario_aggregate": str, "scenarios_include_paper": bool,
+            "scenario_aggregate": str, "scenarios_include_paper": bool, "figures_on": str,
             "init_genome": str, "init_spread": float, "backend": str, "ga": dict,
             "brain": dict, "physics": dict}
 
@@ -132,7 +136,7 @@ def _field_types() -> dict[str, type]:
 def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     """A RunConfig from plain data (a config.toml, a preset, a notebook's dict), checked
     key by key: an unknown key or a bad value is refused with the key's name."""
-    from sim.objective import AGGREGATES
+    from sim.objective import AGGREGATES, FIGURES_ON
     from sim.variants import morphology
     from trex.scenarios import check_spec
 
@@ -207,6 +211,15 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
                           f"drawn ones: it needs scenarios goals, robust or a file and "
                           f"scenarios_per_genome ≥ 2, got {d['scenarios']!r} and "
                           f"{d['scenarios_per_genome']}")
+    if d["figures_on"] not in FIGURES_ON:
+        raise ConfigError(f"{at}figures_on must be one of {', '.join(FIGURES_ON)}, got "
+                          f"{d['figures_on']!r}")
+    if d["figures_on"] == "paper" and (d["objective"] == "paper"
+                                       or not d["scenarios_include_paper"]):
+        raise ConfigError(f"{at}figures_on = \"paper\" counts the gait's shortfalls in the "
+                          f"paper's scenario only: it needs objective gait or walk and "
+                          f"scenarios_include_paper, got objective {d['objective']!r} and "
+                          f"scenarios_include_paper {d['scenarios_include_paper']}")
     if d["init_genome"] is not None and d["optimizer"] != "rex":
         raise ConfigError(f"{at}init_genome seeds the rex population; optimizer is "
                           f"{d['optimizer']!r}")

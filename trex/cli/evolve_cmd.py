@@ -19,13 +19,14 @@ FLAGS = {"population": "--population", "generations": "--generations", "steps": 
          "servo_params": "--servo-params", "scenarios": "--scenarios",
          "scenarios_per_genome": "--scenarios-per-genome",
          "scenario_aggregate": "--scenario-aggregate",
-         "scenarios_include_paper": "--scenarios-include-paper", "init_genome": "--init",
+         "scenarios_include_paper": "--scenarios-include-paper", "figures_on": "--figures-on",
+         "init_genome": "--init",
          "init_spread": "--init-spread", "objective_weights": "--objective-weight",
          "physics": "--physics"}
 OVERRIDES = ("model", "population", "generations", "steps", "seed", "workers", "optimizer",
              "early_stop", "fall_rule", "objective", "step_check", "servo_params", "backend",
              "scenarios", "scenarios_per_genome", "scenario_aggregate",
-             "scenarios_include_paper", "init_genome", "init_spread")
+             "scenarios_include_paper", "figures_on", "init_genome", "init_spread")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -84,6 +85,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenarios-include-paper", action="store_true", default=None,
                    help="the first of the K is the paper's scenario every generation, the "
                         "other K − 1 drawn (the figures a result is held to are selected)")
+    p.add_argument("--figures-on", choices=("every", "paper"),
+                   help="gait/walk with --scenarios-include-paper: paper counts the gait's "
+                        "shortfalls in the paper's scenario only, the drawn ones scored by "
+                        "eq. (5) (default every)")
     p.add_argument("--init", dest="init_genome", metavar="GENOME.npz",
                    help="start the population around this genome (rex), e.g. a paper gait "
                         "to make robust")
