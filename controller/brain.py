@@ -63,7 +63,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "knee_unfold_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
     "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10),
-    "yaw_deadband": (0, 1.0)}
+    "yaw_deadband": (0, 1.0), "push_off": (0, 5)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m",
             "knee_lead_s", "pitch_rate_s")
 FLAGS = ("mirror_right_turns",)
@@ -135,6 +135,13 @@ class BrainConfig:
     # (the biped's landing skid, docs/evolution.md). 0 = it unfolds as the protraction
     # stops, as for every genome before it.
     knee_unfold_s: float = 0.0
+    # The push-off (docs/controller.md, "Push-off"): while a hip retracts behind its
+    # centre, its ankle extends (toes down) by push_off × that hip's swing behind the
+    # centre, not taken back by the knee or hip: the trailing leg lengthens late in its
+    # stance and lifts the body before the leading foot lands, instead of the body falling
+    # onto it (the anatomical walk's landing peaks, docs/evolution.md). 0 = off, as for
+    # every genome before it.
+    push_off: float = 0.0
     # The balance reflex (docs/controller.md, "Balance"): both hips (the ankles taking it
     # back) + pitch_gain · (pitch − pitch_ref), pitch the sensed torso pitch (rad,
     # nose-down positive). The signs belong to the gait and were measured: the committed
@@ -369,6 +376,7 @@ class Controller:
         self._any_mirrored = False
         self._last_swing: np.ndarray | None = None  # (2, P), for the knee's lead
         self._held_fold = np.zeros((2, self.population))  # the lead's fold, knee_unfold_s
+        self._push_last: np.ndarray | None = None  # (2, P), the swing a tick ago (push_off)
         # The hip yaw reflex's targets, (P, 2) left, right, rad: set by every tick when
         # yaw_gain is on, None otherwise (the body then has no yaw to drive).
         self.yaw: np.ndarray | None = None
@@ -510,6 +518,19 @@ class Controller:
         targets[:, self._steer_ankles] -= change
         return targets
 
+    def _push_off(self, targets: np.ndarray, y: np.ndarray,
+                  skew: np.ndarray | None) -> np.ndarray:
+        """Each ankle + push_off × its hip's commanded swing behind the centre (rad), while
+        that hip retracts (the swing growing; with the skew reflex, the skewed swing)."""
+        swing = self._hip_swing_gain * (y[0::2] - y[1::2])  # (2, P), + behind the centre
+        if skew is not None:
+            swing = swing * (1.0 + _LEFT_RIGHT * skew)
+        last = swing if self._push_last is None else self._push_last
+        self._push_last = swing
+        push = np.where(swing > last, np.maximum(swing, 0.0), 0.0) * self.config.push_off
+        targets[:, self._steer_ankles] += push.T
+        return targets
+
     def _balance(self, targets: np.ndarray, body: BodyState) -> np.ndarray:
         """Both hips + pitch_gain · (pitch − pitch_ref) + pitch_rate_gain · its filtered
         rate, the ankles taking it back (as a hip offset does); side-free, so it needs no
@@ -583,6 +604,8 @@ class Controller:
             targets = self._lead_knees(targets, y[:, :P], skew)
         if skew is not None:
             targets = self._steer(targets, skew, y[:, :P])
+        if self.config.push_off:
+            targets = self._push_off(targets, y[:, :P], skew)
         yaw = self._yaw(geometry, y[:, :P], skew) if self.config.yaw_gain else None
         if self.config.mirror_right_turns:
             targets = self._mirror_out(targets)

@@ -389,6 +389,27 @@ def test_the_knee_unfolds_slowly_after_the_protraction_with_knee_unfold_s():
         BrainConfig(knee_unfold_s=0.2)  # without knee_lead it would do nothing
 
 
+def test_the_push_off_extends_the_ankle_only_while_its_hip_retracts_behind_the_centre():
+    g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
+    ahead = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    lead = BrainConfig(knee_lead=1.0)
+    on, plain = _controller(g, BrainConfig(knee_lead=1.0, push_off=0.5)), _controller(g, lead)
+    a = np.array([on.tick(ahead, STANCE)[0] for _ in range(600)])[-300:]
+    b = np.array([plain.tick(ahead, STANCE)[0] for _ in range(600)])[-300:]
+    np.testing.assert_array_equal(a[:, [0, 1, 3, 4]], b[:, [0, 1, 3, 4]])  # hips and knees
+    for hip, ankle in ((0, 2), (3, 5)):
+        push, rate = (a[:, ankle] - b[:, ankle])[1:], np.diff(b[:, hip])
+        assert np.all(push >= 0.0)  # toes down only
+        assert np.all(push[rate < 0.0] == 0.0)  # never while the hip protracts
+        assert push.max() > 0.02, hip  # a push, not a rounding error
+        free = a[1:, ankle] < np.asarray(LIMITS.upper)[ankle]
+        # 0.5 × the hip's swing behind its centre (the ANN's offset is steady here)
+        behind = b[1:, hip] - b[:, hip].min()
+        assert np.all(push[free] <= 0.5 * behind[free] + 1e-9)
+    with pytest.raises(ConfigError, match="push_off"):
+        BrainConfig(push_off=-0.1)
+
+
 def test_the_knee_lead_follows_the_steered_hip_even_when_its_swing_reverses():
     g = np.random.default_rng(13).uniform(-4, 4, genome.N_GENES)
     steer = BrainConfig(knee_lead=1.0, steer_gain=-4.0, steer_max=1.3)
