@@ -406,6 +406,27 @@ def test_the_push_off_extends_the_ankle_only_while_its_hip_retracts_behind_the_c
         # 0.5 × the hip's swing behind its centre (the ANN's offset is steady here)
         behind = b[1:, hip] - b[:, hip].min()
         assert np.all(push[free] <= 0.5 * behind[free] + 1e-9)
+    # near the goal the push is scaled by the arrival reflex's gate (0.53, the nearer eye
+    # 1.53 m from the goal): a push belongs to the walk
+    near = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]],
+                      destination=(1.5, 0.0, 4.0))
+    stop = BrainConfig(knee_lead=1.0, stop_radius_m=1.0)
+    on = _controller(g, dataclasses.replace(stop, push_off=0.5))
+    plain = _controller(g, stop)
+    gate = float(on._arrival_gate(near, eye_geometry(near))[0])
+    assert 0.5 < gate < 0.55
+    last, pushed = None, 0
+    for k in range(600):
+        t_on, t_plain = on.tick(near, STANCE)[0], plain.tick(near, STANCE)[0]
+        y = np.maximum(plain.cpg.x_block[:, 0], 0.0)
+        swing = plain._hip_swing_gain * (y[0::2] - y[1::2])
+        if k > 60:  # after the start ramp, which scales every target's change
+            want = np.where(swing > last, np.maximum(swing, 0.0), 0.0) * 0.5 * gate
+            free = t_on[[2, 5]] < np.asarray(LIMITS.upper)[[2, 5]]
+            np.testing.assert_allclose((t_on - t_plain)[[2, 5]][free], want[free], atol=1e-12)
+            pushed += int((want[free] > 0.01).any())
+        last = swing
+    assert pushed > 50
     with pytest.raises(ConfigError, match="push_off"):
         BrainConfig(push_off=-0.1)
 
