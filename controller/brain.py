@@ -193,6 +193,9 @@ class BrainConfig:
             # it shapes the lead's fold; alone it would be a setting that silently does nothing
             raise ConfigError(f"brain.knee_unfold_s = {self.knee_unfold_s} needs the knee "
                               "lead: set brain.knee_lead above 0, or knee_unfold_s to 0")
+        if self.yaw_deadband and not self.yaw_gain:
+            raise ConfigError(f"brain.yaw_deadband = {self.yaw_deadband} shapes the hip yaw "
+                              "reflex: set brain.yaw_gain, or yaw_deadband to 0")
         if len(self.outputs) != 4 or len(set(self.outputs)) != 4:
             raise ConfigError(f"outputs must name 4 distinct parameters, got {self.outputs}")
         for name in (*self.outputs, *self.ranges):
@@ -518,20 +521,16 @@ class Controller:
         targets[:, self._steer_ankles] -= change
         return targets
 
-    def _push_off(self, targets: np.ndarray, y: np.ndarray, skew: np.ndarray | None,
-                  gate: np.ndarray | None) -> np.ndarray:
+    def _push_off(self, targets: np.ndarray, y: np.ndarray,
+                  skew: np.ndarray | None) -> np.ndarray:
         """Each ankle + push_off × its hip's commanded swing behind the centre (rad), while
-        that hip retracts (the swing growing; with the skew reflex, the skewed swing), × the
-        arrival reflex's gate (`gate`, (P,)): a push belongs to the walk, and the dying
-        swings of a stop would push a standing body over."""
+        that hip retracts (the swing growing; with the skew reflex, the skewed swing)."""
         swing = self._hip_swing_gain * (y[0::2] - y[1::2])  # (2, P), + behind the centre
         if skew is not None:
             swing = swing * (1.0 + _LEFT_RIGHT * skew)
         last = swing if self._push_last is None else self._push_last
         self._push_last = swing
         push = np.where(swing > last, np.maximum(swing, 0.0), 0.0) * self.config.push_off
-        if gate is not None:
-            push *= gate
         targets[:, self._steer_ankles] += push.T
         return targets
 
@@ -587,10 +586,8 @@ class Controller:
         pt = np.matmul(self._derive_t, self._ann_out, out=f[4:])  # parameters and the 1
         p = pt.T
         self.parameters = p[:P, : len(_COLUMNS)]
-        gate: np.ndarray | None = None
         if self.config.stop_radius_m:
-            gate = self._arrival_gate(body, body_geometry)
-            pt[:4, :P] *= gate
+            pt[:4, :P] *= self._arrival_gate(body, body_geometry)
         fb: float | np.ndarray = 0.0
         if self.config.feedback_gain:
             # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.
@@ -611,7 +608,7 @@ class Controller:
         if skew is not None:
             targets = self._steer(targets, skew, y[:, :P])
         if self.config.push_off:
-            targets = self._push_off(targets, y[:, :P], skew, gate)
+            targets = self._push_off(targets, y[:, :P], skew)
         yaw = self._yaw(geometry, y[:, :P], skew) if self.config.yaw_gain else None
         if self.config.mirror_right_turns:
             targets = self._mirror_out(targets)

@@ -101,13 +101,15 @@ def half_step(built: BuiltModel) -> BuiltModel:
 
 
 AGGREGATES = ("mean", "mean-std", "worst")
-# Where a gait/walk objective's shortfalls count over scenarios: in every episode, or only in
-# the paper's own scenario (a run with scenarios_include_paper), the others scored by E
-# alone. The figures a result is held to are the paper scenario's (issue 14); a turn
-# towards a goal 40° off may slip and slow as a turning animal does, and holding every
-# turn to a straight walk's speed made evolution trade the straight walk's figures for
-# the turns' (docs/evolution.md, "Figures on the straight walk").
+# Where a gait/walk objective holds a gait to issue 14's figures over scenarios: in every
+# episode, or only in the paper's own scenario (a run with scenarios_include_paper). The
+# figures a result is held to are the paper scenario's; a turn towards a goal 40° off may
+# slip, land harder and slow as a turning animal does, and holding every turn to a straight
+# walk's figures made evolution trade the straight walk's for the turns' (docs/evolution.md,
+# "Figures on the straight walk"). What makes it a walk on its feet (the duty factor, a
+# foot always down, no weight on the thighs, the tail's share and push) counts everywhere.
 FIGURES_ON = ("every", "paper")
+FIGURES = ("slip", "peak", "speed")  # the shortfalls figures_on = "paper" keeps to it
 
 
 def aggregate(per_episode: np.ndarray, k: int, how: str = "mean") -> np.ndarray:
@@ -129,19 +131,22 @@ def scores(ev: PopulationEvaluator, genomes: np.ndarray, objective: str,
            shortfall_weights: Mapping[str, float] | None = None, figures_on: str = "every"
            ) -> tuple[np.ndarray, int]:
     """(selection scores, physics steps) of `genomes` on one evaluator; with `worlds`,
-    each genome's score aggregated over them (`aggregate`), the shortfalls counted where
-    `figures_on` says (FIGURES_ON)."""
+    each genome's score aggregated over them (`aggregate`), the FIGURES' shortfalls
+    counted where `figures_on` says (FIGURES_ON)."""
     if figures_on not in FIGURES_ON:
         raise ValueError(f"figures_on must be one of {FIGURES_ON}, got {figures_on!r}")
     r = ev.evaluate(genomes, worlds)
     m = ev.built.morphology
-    per = selection_score(r, objective, m.fitness_weights, ev.episode.steps, ev.built.scale,
-                          m.tail_may_touch, shortfall_weights)
+    args = (r, objective, m.fitness_weights, ev.episode.steps, ev.built.scale,
+            m.tail_may_touch)
+    per = selection_score(*args, shortfall_weights)
     if not worlds:
         return per, r.physics_steps
     if figures_on == "paper":
         paper = np.array([w.scenario == Scenario() for w in worlds])
-        per = np.where(np.tile(paper, len(per) // len(worlds)), per, r.fitness)
+        drawn = selection_score(*args, {**(shortfall_weights or {}),
+                                        **dict.fromkeys(FIGURES, 0.0)})
+        per = np.where(np.tile(paper, len(per) // len(worlds)), per, drawn)
     return aggregate(per, len(worlds), how), r.physics_steps
 
 

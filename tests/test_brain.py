@@ -406,27 +406,19 @@ def test_the_push_off_extends_the_ankle_only_while_its_hip_retracts_behind_the_c
         # 0.5 × the hip's swing behind its centre (the ANN's offset is steady here)
         behind = b[1:, hip] - b[:, hip].min()
         assert np.all(push[free] <= 0.5 * behind[free] + 1e-9)
-    # near the goal the push is scaled by the arrival reflex's gate (0.53, the nearer eye
-    # 1.53 m from the goal): a push belongs to the walk
-    near = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]],
-                      destination=(1.5, 0.0, 4.0))
-    stop = BrainConfig(knee_lead=1.0, stop_radius_m=1.0)
-    on = _controller(g, dataclasses.replace(stop, push_off=0.5))
-    plain = _controller(g, stop)
-    gate = float(on._arrival_gate(near, eye_geometry(near))[0])
-    assert 0.5 < gate < 0.55
-    last, pushed = None, 0
-    for k in range(600):
-        t_on, t_plain = on.tick(near, STANCE)[0], plain.tick(near, STANCE)[0]
-        y = np.maximum(plain.cpg.x_block[:, 0], 0.0)
-        swing = plain._hip_swing_gain * (y[0::2] - y[1::2])
-        if k > 60:  # after the start ramp, which scales every target's change
-            want = np.where(swing > last, np.maximum(swing, 0.0), 0.0) * 0.5 * gate
-            free = t_on[[2, 5]] < np.asarray(LIMITS.upper)[[2, 5]]
-            np.testing.assert_allclose((t_on - t_plain)[[2, 5]][free], want[free], atol=1e-12)
-            pushed += int((want[free] > 0.01).any())
-        last = swing
-    assert pushed > 50
+    # with the skew reflex past 1 the right hip swings reversed: its push follows the
+    # steered hip, not the flexor
+    turn = math.radians(20)
+    aside = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[math.cos(-turn), math.sin(-turn), 0]] * 2,
+                       destination=(15.0, 0.0, 4.0))
+    steer = BrainConfig(knee_lead=1.0, steer_gain=-4.0, steer_max=1.3)
+    on = _controller(g, dataclasses.replace(steer, push_off=0.5))
+    plain = _controller(g, steer)
+    a = np.array([on.tick(aside, STANCE)[0] for _ in range(600)])[-300:]
+    b = np.array([plain.tick(aside, STANCE)[0] for _ in range(600)])[-300:]
+    for hip, ankle in ((0, 2), (3, 5)):
+        push, rate = (a[:, ankle] - b[:, ankle])[1:], np.diff(b[:, hip])
+        assert np.all(push[rate < 0.0] == 0.0) and push.max() > 0.02, hip
     with pytest.raises(ConfigError, match="push_off"):
         BrainConfig(push_off=-0.1)
 
@@ -457,11 +449,12 @@ def _mirror_world(body, q):
 SWAP = [3, 4, 5, 0, 1, 2]  # the joints' order with left and right swapped
 
 
-def test_a_mirrored_world_gets_the_mirror_image_of_the_controllers_answer():
+@pytest.mark.parametrize("extra", [{}, {"knee_lead": 1.0, "push_off": 0.3}])
+def test_a_mirrored_world_gets_the_mirror_image_of_the_controllers_answer(extra):
     rng = np.random.default_rng(12)
     g = rng.uniform(-4, 4, genome.N_GENES)
     config = BrainConfig(feedback_gain=0.3, steer_gain=-2.0, steer_max=0.9, stop_radius_m=1.0,
-                         mirror_right_turns=True)
+                         mirror_right_turns=True, **extra)
     plain = _controller(g, dataclasses.replace(config, mirror_right_turns=False))
     both = _controller(np.stack([g, g]), config)  # row 0 this world, row 1 its mirror image
     turn = math.radians(20)  # the goal 20° to the left at the first tick

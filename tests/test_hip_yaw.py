@@ -112,6 +112,8 @@ def test_a_deadband_leaves_a_goal_near_ahead_unturned_and_shrinks_the_rest(yawed
             np.testing.assert_allclose(ctl.yaw, plain.yaw * ratio, rtol=1e-9)
     with pytest.raises(ConfigError, match="yaw_deadband"):
         BrainConfig(yaw_gain=3.0, yaw_deadband=1.5)
+    with pytest.raises(ConfigError, match=r"set brain\.yaw_gain"):
+        BrainConfig(yaw_deadband=0.05)  # alone it would do nothing
 
 
 def test_with_the_skew_reflex_on_the_yaw_follows_the_skewed_swing(yawed):

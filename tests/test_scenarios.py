@@ -231,13 +231,34 @@ def test_figures_on_paper_holds_only_the_paper_scenario_to_the_gait_figures():
         every, _ = scores(ev, genomes, "walk", worlds)
         paper, _ = scores(ev, genomes, "walk", worlds, figures_on="paper")
     m = b.morphology
-    walk = selection_score(r, "walk", m.fitness_weights, 60, 1.0, m.tail_may_touch).reshape(3, 3)
-    e = r.fitness.reshape(3, 3)
-    assert (walk < e).all()  # a one-second episode misses the speed figure at least
+    args = (r, "walk", m.fitness_weights, 60, 1.0, m.tail_may_touch)
+    walk = selection_score(*args).reshape(3, 3)
+    unheld = selection_score(*args, {"slip": 0, "peak": 0, "speed": 0}).reshape(3, 3)
+    # one-second episodes miss figures, and (no walking time) every one a walk's duty
+    assert (walk <= unheld).all() and (walk < unheld).sum() >= 6
+    assert (unheld < r.fitness.reshape(3, 3)).all()
     np.testing.assert_allclose(every, walk.mean(axis=1))
-    np.testing.assert_allclose(paper, (e[:, 0] + walk[:, 1] + e[:, 2]) / 3)
+    np.testing.assert_allclose(paper, (unheld[:, 0] + walk[:, 1] + unheld[:, 2]) / 3)
+    # a run's evaluation passes it on (the local backend; the Ray one is held to the local)
+    from trex.evolution import generation_scenarios, make_evaluation
+
+    run = {"model": "tail", "steps": 60, "population": 4, "workers": 1, "objective": "walk",
+           "scenarios": "goals", "scenarios_per_genome": 3, "scenarios_include_paper": True}
+    for figures_on, want in (("every", "every"), ("paper", "paper")):
+        cfg = config_from_dict({**run, "figures_on": figures_on})
+        evaluate, close = make_evaluation(cfg)
+        try:
+            got, _ = evaluate(genomes, 2)
+        finally:
+            close()
+        worlds = build_worlds(b.morphology, generation_scenarios(cfg, 2), 1.0, "tail", 60)
+        with PopulationEvaluator(b, cfg.brain_config(), EpisodeSpec(steps=60)) as ev:
+            np.testing.assert_array_equal(got, scores(ev, genomes, "walk", worlds,
+                                                      figures_on=want)[0])
     with pytest.raises(ConfigError, match="figures_on"):
         config_from_dict({"scenarios": "goals", "scenarios_per_genome": 3, "objective": "walk",
                           "figures_on": "paper"})  # without the paper scenario among them
+    with pytest.raises(ConfigError, match="figures_on"):
+        config_from_dict({**run, "objective": "paper", "figures_on": "paper"})
     with pytest.raises(ConfigError, match="figures_on must be one of"):
         config_from_dict({"figures_on": "some"})
