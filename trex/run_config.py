@@ -56,8 +56,8 @@ class RunConfig:
     # drawn): the figures a result is held to are then among the selected, not only goals
     # whose turns decide most of the score.
     scenarios_include_paper: bool = False
-    # gait/walk with scenarios_include_paper: "paper" counts the shortfalls in the paper's
-    # scenario only, the drawn ones scored by E (sim/objective.py FIGURES_ON).
+    # gait/walk with scenarios_include_paper: "paper" holds the paper's scenario alone to the
+    # slip, peak and speed figures (sim/objective.py FIGURES_ON).
     figures_on: str = "every"
     # Start the population around this genome (±init_spread × the gene bound) instead of
     # at random: a robust gait grown from a paper one (optimizer rex).
@@ -216,8 +216,8 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
                           f"{d['figures_on']!r}")
     if d["figures_on"] == "paper" and (d["objective"] == "paper"
                                        or not d["scenarios_include_paper"]):
-        raise ConfigError(f"{at}figures_on = \"paper\" counts the gait's shortfalls in the "
-                          f"paper's scenario only: it needs objective gait or walk and "
+        raise ConfigError(f"{at}figures_on = \"paper\" holds the paper's scenario alone to "
+                          f"the slip, peak and speed figures: it needs objective gait or walk and "
                           f"scenarios_include_paper, got objective {d['objective']!r} and "
                           f"scenarios_include_paper {d['scenarios_include_paper']}")
     if d["init_genome"] is not None and d["optimizer"] != "rex":

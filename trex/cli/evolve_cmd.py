@@ -86,9 +86,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="the first of the K is the paper's scenario every generation, the "
                         "other K − 1 drawn (the figures a result is held to are selected)")
     p.add_argument("--figures-on", choices=("every", "paper"),
-                   help="gait/walk with --scenarios-include-paper: paper counts the gait's "
-                        "shortfalls in the paper's scenario only, the drawn ones scored by "
-                        "eq. (5) (default every)")
+                   help="gait/walk with --scenarios-include-paper: paper holds the paper's "
+                        "scenario alone to the slip, peak and speed figures; the walk's "
+                        "other rules count in every scenario (default every)")
     p.add_argument("--init", dest="init_genome", metavar="GENOME.npz",
                    help="start the population around this genome (rex), e.g. a paper gait "
                         "to make robust")
