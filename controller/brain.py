@@ -478,13 +478,17 @@ class Controller:
         targets[:, self._steer_ankles] -= change
         return targets
 
+    def _commanded_swing(self, y: np.ndarray, skew: np.ndarray | None) -> np.ndarray:
+        """(2, P), left, right: each hip's commanded swing about its centre (rad), the
+        steering reflex's skew applied when it is on."""
+        swing = self._hip_swing_gain * (y[0::2] - y[1::2])
+        return swing if skew is None else swing * (1.0 + _LEFT_RIGHT * skew)
+
     def _yaw(self, geometry: EyeGeometry, y: np.ndarray, skew: np.ndarray | None
              ) -> np.ndarray:
         """(P, 2): each leg's yaw, its hip's commanded swing (the skew reflex's, when it is
         on) × clip(yaw_gain · θ̄, ±yaw_max)."""
-        swing = self._hip_swing_gain * (y[0::2] - y[1::2]).T  # (P, 2): left, right
-        if skew is not None:
-            swing = swing * (1.0 + _LEFT_RIGHT.T * skew[:, None])
+        swing = self._commanded_swing(y, skew).T  # (P, 2): left, right
         c = self.config
         bearing = self.steering_bearing(geometry)
         if c.yaw_deadband:
@@ -525,9 +529,7 @@ class Controller:
                   skew: np.ndarray | None) -> np.ndarray:
         """Each ankle + push_off × its hip's commanded swing behind the centre (rad), while
         that hip retracts (the swing growing; with the skew reflex, the skewed swing)."""
-        swing = self._hip_swing_gain * (y[0::2] - y[1::2])  # (2, P), + behind the centre
-        if skew is not None:
-            swing = swing * (1.0 + _LEFT_RIGHT * skew)
+        swing = self._commanded_swing(y, skew)  # + behind the centre
         last = swing if self._push_last is None else self._push_last
         self._push_last = swing
         push = np.where(swing > last, np.maximum(swing, 0.0), 0.0) * self.config.push_off
