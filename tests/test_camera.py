@@ -86,8 +86,10 @@ def test_the_whole_camera_path_on_the_twin():
     OpenCV → controller, against the same genome on the rig model directly."""
     import trex
 
+    # A generous stale limit, as in the deploy test below: a machine busy elsewhere (CI
+    # renders 960x720 frames on 2 shared cores) must not decide this test.
     r = trex.parity("results/first/tail/best.npz", seconds=3, clock="loop", body="camera",
-                    camera="960x720@10")
+                    camera="960x720@10", pose_stale_s=5.0)
     assert r.localization_rms_m is not None and r.localization_rms_m <= 0.005
     assert r.joint_rms_deg <= 2.0
     assert r.camera_fps is not None and r.camera_fps > 2

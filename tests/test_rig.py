@@ -87,8 +87,13 @@ def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path):
     genome_io.save(g, np.zeros(genome_io.N_GENES),
                    genome_io.GenomeMeta("rig", list(rig.joint_names), extra={"scale": 0.05}))
 
+    calls = 0
+
     def stall_once(k: int) -> None:
-        if k == 300:
+        # keyed to the ticks run, not the period index: an overrun elsewhere skips periods
+        nonlocal calls
+        calls += 1
+        if calls == 300:
             time.sleep(0.08)
 
     out = trex.parity(g, seconds=10, clock="loop", on_tick=stall_once).to_dict()

@@ -131,36 +131,61 @@ def test_a_servo_that_stops_answering_is_named_in_final_torque(tmp_path):
     assert all(s.get("torque_enable") == 0 for s in chain.servos if s.dxl_id != 5)
 
 
-class StallingLoop(RealtimeLoop):
-    """The real-time loop with the host frozen for `stall_s` before period `at`."""
+class HookedLoop(RealtimeLoop):
+    """The real-time loop that calls `before(n)` ahead of its n-th step (from 0).
+
+    It counts the steps actually run, not the period index: on a busy machine an overrun
+    skips periods, and a hook keyed to a period number could fire late or never."""
+
+    def before(self, n: int) -> None:
+        raise NotImplementedError
+
+    def run(self, step, duration_s=None, stop=None, stats=None):
+        calls = 0
+
+        def hooked(k, now):
+            nonlocal calls
+            n, calls = calls, calls + 1
+            self.before(n)
+            step(k, now)
+
+        return super().run(hooked, duration_s=duration_s, stop=stop, stats=stats)
+
+
+class StallingLoop(HookedLoop):
+    """The real-time loop with the host frozen for `stall_s` before step `at`."""
 
     def __init__(self, at: int, stall_s: float):
         super().__init__()
         self.at, self.stall_s = at, stall_s
 
-    def run(self, step, duration_s=None, stop=None, stats=None):
-        def stalling(k, now):
-            if k == self.at:
-                time.sleep(self.stall_s)
-            step(k, now)
-
-        return super().run(stalling, duration_s=duration_s, stop=stop, stats=stats)
+    def before(self, n: int) -> None:
+        if n == self.at:
+            time.sleep(self.stall_s)
 
 
-class StoppingLoop(RealtimeLoop):
-    """The real-time loop that sets `stop` before period `at` (a Ctrl-C mid-run)."""
+class StoppingLoop(HookedLoop):
+    """The real-time loop that sets `stop` before step `at` (a Ctrl-C mid-run)."""
 
     def __init__(self, at: int, stop: threading.Event):
         super().__init__()
         self.at, self.stop_event = at, stop
 
-    def run(self, step, duration_s=None, stop=None, stats=None):
-        def stopping(k, now):
-            if k == self.at:
-                self.stop_event.set()
-            step(k, now)
+    def before(self, n: int) -> None:
+        if n == self.at:
+            self.stop_event.set()
 
-        return super().run(stopping, duration_s=duration_s, stop=stop, stats=stats)
+
+class CtrlCLoop(HookedLoop):
+    """The real-time loop with Ctrl-C pressed before step `at`."""
+
+    def __init__(self, at: int):
+        super().__init__()
+        self.at = at
+
+    def before(self, n: int) -> None:
+        if n == self.at:
+            raise KeyboardInterrupt
 
 
 def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
@@ -179,20 +204,9 @@ def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
 
 
 def test_ctrl_c_in_the_library_is_interrupted_not_completed(tmp_path):
-    from controller.realtime import RealtimeLoop
-
     chain, cal = rig_chain(tmp_path)
-
-    class CtrlCAt30(RealtimeLoop):
-        def run(self, step, duration_s=None, stop=None, stats=None):
-            def pressing(k, now):
-                if k == 30:
-                    raise KeyboardInterrupt
-                step(k, now)
-            return super().run(pressing, duration_s, stop, stats)
-
     with VirtualBus(chain) as vbus:
-        report = trex.deploy(vbus.path, TAIL, cal, duration_s=10, loop=CtrlCAt30())
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=10, loop=CtrlCLoop(at=30))
     assert report.outcome == "interrupted" and report.ticks == 30
     assert report.final_torque == "off"
 
@@ -349,7 +363,7 @@ def test_a_stop_event_is_interrupted_and_a_stop_before_torque_energises_nothing(
         report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop)
         assert report.outcome == "interrupted" and report.ticks == 0
         assert (TORQUE_ENABLE, 1) not in [(a, v) for _, a, v in chain.writes]
-        stop = threading.Event()  # set from inside the loop at period 30: no timer races
+        stop = threading.Event()  # set from inside the loop at step 30: no timer races
         report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop,
                              loop=StoppingLoop(at=30, stop=stop))
     assert report.outcome == "interrupted" and 30 <= report.ticks < 300

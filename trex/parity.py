@@ -129,14 +129,15 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
              loop: RealtimeLoop | None = None,
              on_tick: Callable[[int], None] | None = None,
              servo: ServoParameters | None = None, camera: str | None = None,
-             localization: dict | None = None
+             localization: dict | None = None, pose_stale_s: float = 0.5
              ) -> tuple[np.ndarray, np.ndarray, float, LoopStats]:
     """The same genome through the deployment path on the twin: its joint trajectory,
     final torso position and eye distance, and the loop's figures; rows of ticks the loop
     skipped (overruns) stay NaN. `on_tick(k)` runs before each tick (tests inject a stall).
     `servo`: the twin's servos run the exact servo model with these parameters. `camera`
     ("WxH@FPS"): the controller sees the twin through its rendered camera and the tags
-    (the `--body camera` path); `localization` then receives the camera's figures."""
+    (the `--body camera` path); `localization` then receives the camera's figures, and a
+    pose older than `pose_stale_s` (wall time) is a safe stop, as in `deploy`."""
     loop_clock = LoopClock() if clock == "loop" else None
     chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints},
                          clock=loop_clock or time.monotonic)
@@ -155,7 +156,8 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
             bus.open()
             source, close_source = _LockedTwin(chain, twin), None
             if camera is not None:
-                source, close_source = _camera_source(chain, twin, built, camera)
+                source, close_source = _camera_source(chain, twin, built, camera,
+                                                     pose_stale_s)
             session = DeploySession(bus, calib, vec, brain, twin.world.data.ctrl.copy(),
                                     source, DriverOptions(max_speed_rad_s=max_speed))
             try:
@@ -187,7 +189,8 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
     return traj, torso, eye, stats
 
 
-def _camera_source(chain: VirtualChain, twin: TwinPlant, built: BuiltModel, camera: str):
+def _camera_source(chain: VirtualChain, twin: TwinPlant, built: BuiltModel, camera: str,
+                   pose_stale_s: float):
     """The twin seen through its camera: (CameraBody, close → the localization figures)."""
     from trex.camera_body import CameraBody, eye_model
     from trex.camera_stream import TwinCamera, parse_camera, read_stamp, rig_tags, tagged_model
@@ -203,7 +206,7 @@ def _camera_source(chain: VirtualChain, twin: TwinPlant, built: BuiltModel, came
             seen[read_stamp(frame)] = pose.torso_position
 
     body = CameraBody(stream.url, layout, stream.intrinsics(), eye_model(built),
-                      on_frame=record)
+                      stale_s=pose_stale_s, on_frame=record)
     try:
         body.start()
     except BaseException:
@@ -234,7 +237,8 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
            on_tick: Callable[[int], None] | None = None,
            servo_params: str | os.PathLike[str] | None = None,
            truth_params: str | os.PathLike[str] | None = None,
-           body: str = "twin", camera: str = "960x720@10") -> ParityReport:
+           body: str = "twin", camera: str = "960x720@10",
+           pose_stale_s: float = 0.5) -> ParityReport:
     """Run `genome` on the rig model directly and through the deployment path on the twin
     for `seconds`; the joint-trajectory difference. `clock` is the twin's time ("wall" as a
     rig would, "loop": the loop's deadlines); `loop` and `on_tick` are injectable.
@@ -243,7 +247,8 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     `truth_params` makes the twin's servos run the exact servo model (hw/servo_physics.py:
     PID, PWM, back-EMF, Stribeck) with those parameters: the stand-in for real servos.
     `body` "camera": the controller sees the twin through its rendered camera at `camera`
-    (WxH@FPS) and the tags, and the report adds the localization figures."""
+    (WxH@FPS) and the tags, and the report adds the localization figures; a camera pose
+    older than `pose_stale_s` is a safe stop there, as in `deploy`."""
     from trex.servos import read_parameters, rig_model
 
     if isinstance(seconds, bool) or not isinstance(seconds, int | float) or \
@@ -251,6 +256,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
         raise ConfigError(f"seconds must be in [{MIN_SECONDS:g}, {MAX_SECONDS:g}] s, got "
                           f"{seconds}")
     check_range("max_speed", max_speed, 0, 20.0, " rad/s")
+    check_range("pose_stale_s", pose_stale_s, 0, 10.0, " s")
     if clock not in CLOCKS:
         raise ConfigError(f"clock {clock!r}: choose wall or loop")
     if body not in ("twin", "camera"):
@@ -271,7 +277,8 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     figures: dict = {}
     b, torso_b, eye_b, stats = deployed(truth, g.vector, brain, calib, ticks, max_speed, clock,
                                  loop, on_tick, truth_servo,
-                                 camera if body == "camera" else None, figures)
+                                 camera if body == "camera" else None, figures,
+                                 pose_stale_s)
     seen = ~np.isnan(b).any(axis=1)  # ticks the deployment loop skipped are not compared
     diff = np.degrees(b[seen] - a[seen])
     per_joint = np.sqrt(np.mean(diff**2, axis=0))

@@ -7,7 +7,7 @@ import json
 
 FLAGS = {"seconds": "--seconds", "max_speed": "--max-speed", "clock": "--clock",
          "servo_params": "--servo-params", "truth_params": "--truth-params",
-         "body": "--body", "camera": "--camera"}
+         "body": "--body", "camera": "--camera", "pose_stale_s": "--pose-stale"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -29,6 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "its rendered camera and AprilTags (adds localization figures)")
     p.add_argument("--camera", default="960x720@10", metavar="WxH@FPS",
                    help="with --body camera: the rendered camera (default 960x720@10)")
+    p.add_argument("--pose-stale", type=float, default=0.5, metavar="S",
+                   help="with --body camera: a pose older than S seconds is a safe stop, "
+                        "as in deploy (default 0.5)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=run)
 
@@ -38,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
     r = parity(args.genome, seconds=args.seconds, max_speed=args.max_speed, clock=args.clock,
                servo_params=args.servo_params, truth_params=args.truth_params,
-               body=args.body, camera=args.camera)
+               body=args.body, camera=args.camera, pose_stale_s=args.pose_stale)
     print(f"joint RMS difference {r.joint_rms_deg:.2f}° (max {r.joint_max_deg:.2f}°) over "
           f"{r.ticks_compared} ticks; final torso positions "
           f"{r.final_body_difference_m * 100:.1f} cm apart")
