@@ -62,3 +62,33 @@ def reap(proc) -> None:
     if proc.poll() is None:
         proc.kill()
         proc.communicate()
+
+
+def _patient_timeout(self, packet_length):
+    self.packet_start_time = self.getCurrentTime()
+    self.packet_timeout = (self.tx_time_per_byte * packet_length
+                           + 2 * PATIENT_ALLOWANCE_MS + 2.0)
+
+
+PATIENT_ALLOWANCE_MS = 100.0
+
+
+def patient_port(path: str):
+    """A dynamixel-sdk PortHandler that allows a reply 100 ms twice instead of the SDK's
+    about 34 ms (its 16 ms USB latency allowance twice, plus 2 ms). A virtual servo's
+    thread starved of CPU on a loaded machine can miss 34 ms, and a read returns 0 (seen
+    in CI while evaluations ran beside it). Tests that check what the firmware answers,
+    not how fast, use this; a timeout then takes ~202 ms to be declared."""
+    import dynamixel_sdk as sdk
+
+    class PatientPort(sdk.PortHandler):
+        setPacketTimeout = _patient_timeout
+
+    return PatientPort(path)
+
+
+def be_patient(port) -> None:
+    """The same allowance on an opened port handler (e.g. DynamixelBus.port)."""
+    import types
+
+    port.setPacketTimeout = types.MethodType(_patient_timeout, port)

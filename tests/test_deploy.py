@@ -18,7 +18,7 @@ from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from hw.virtual.faults import FaultInjector, parse_faults
-from tests.conftest import wait_until
+from tests.conftest import be_patient, wait_until
 from trex.cli import main
 from trex.models import calibration_for_model
 
@@ -78,7 +78,9 @@ def test_normal_run(rig, genome_file, capsys):
     chain, port, cal = rig()
     code, rep = deploy(port, genome_file, cal, duration_s=2)
     assert code == 0 and rep["outcome"] == "completed"
-    assert rep["ticks"] >= 110 and rep["goals_outside_limits"] == 0
+    # every period of the 2 s is run or counted as skipped (a busy machine skips some)
+    assert rep["ticks"] + rep["missed_periods"] >= 119 and rep["ticks"] >= 30
+    assert rep["goals_outside_limits"] == 0
     for key in ("overruns", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms",
                 "bus_errors", "max_temperature_c", "min_voltage_v", "overrun_log"):
         assert key in rep
@@ -152,8 +154,12 @@ def test_occasional_bus_faults_are_retried(rig, genome_file, capsys, faults, cou
     code, rep = deploy(port, genome_file, cal, duration_s=1.5)
     assert code == 0 and rep["outcome"] == "completed", rep
     # Lost or corrupt replies are retried and counted; garbage before a reply is skipped
-    # by the SDK's header search and costs nothing.
-    assert (sum(rep["bus_errors"].values()) > 0) == counted, rep["bus_errors"]
+    # by the SDK's header search and costs nothing: nothing corrupt, no short reply. (A
+    # timeout can come from a servo thread starved on a busy machine, not from garbage.)
+    if counted:
+        assert sum(rep["bus_errors"].values()) > 0, rep["bus_errors"]
+    else:
+        assert set(rep["bus_errors"]) <= {"timeout"}, rep["bus_errors"]
     assert rep["goals_outside_limits"] == 0  # … and nothing went out of bounds
     assert all(s.get("torque_enable") == 0 for s in chain.servos)
 
@@ -239,6 +245,7 @@ def test_genome_for_other_joints_is_refused_before_torque(rig, tmp_path, capsys)
 def test_waiting_for_a_late_reply_sleeps_on_the_port_instead_of_spinning():
     chain = VirtualChain({1: MODELS["xl430"]}, faults=FaultInjector(parse_faults("delay=25")))
     with open_bus(chain) as bus:
+        be_patient(bus.port)  # a starved servo thread must not make this a retry
         ser, reads = bus.port.ser, []
         original = ser.read
         ser.read = lambda n: reads.append(n) or original(n)

@@ -10,7 +10,7 @@ import sys
 import dynamixel_sdk as sdk
 
 from calibration.record import Calibration
-from tests.conftest import CTRL_C_ABLE, reap
+from tests.conftest import CTRL_C_ABLE, patient_port, reap
 
 
 def start(*argv: str) -> tuple[subprocess.Popen, str]:
@@ -26,7 +26,7 @@ def test_emulate_serves_until_interrupted():
     proc, path = start("--servos", "3", "--servo-model", "xm430", "--ids", "4,5,6", "--baud",
                        "1000000")
     try:
-        port = sdk.PortHandler(path)
+        port = patient_port(path)
         assert port.openPort() and port.setBaudRate(1_000_000)
         ph = sdk.PacketHandler(2.0)
         assert ph.ping(port, 5) == (1020, sdk.COMM_SUCCESS, 0)
@@ -47,7 +47,7 @@ def test_emulate_model_writes_a_matching_calibration(tmp_path):
     try:
         calib = Calibration.load(out)
         assert calib.joint_names[0] == "left_hip" and len(calib.joints) == 6
-        port = sdk.PortHandler(path)
+        port = patient_port(path)
         port.openPort()
         port.setBaudRate(1_000_000)
         ph = sdk.PacketHandler(2.0)
@@ -93,7 +93,7 @@ def test_servos_answer_only_at_their_baud_factory_57600_by_default():
     matches them; writing Baud Rate moves the servo to the new speed at once."""
     proc, path = start("--servos", "1")
     try:
-        port = sdk.PortHandler(path)
+        port = patient_port(path)
         assert port.openPort() and port.setBaudRate(1_000_000)
         ph = sdk.PacketHandler(2.0)
         assert ph.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT

@@ -72,7 +72,7 @@ def test_stops_on_event_and_reports_percentiles():
 def test_imu_line_protocol_over_a_pyserial_loopback():
     from hw.imu import SerialImu
 
-    imu = SerialImu("loop://")
+    imu = SerialImu("loop://", stale_s=5.0)  # the line protocol here, not the stale limit
     try:
         imu.port.write(b"garbage\n12.5,-3.0\n")
         assert wait_until(imu.fresh, 3)

@@ -15,7 +15,7 @@ from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from sim.body import SimSensors, SimWorld
 from sim.servo_actuator import XL430_W250
-from tests.conftest import built, wait_until
+from tests.conftest import built, patient_port, wait_until
 from trex.models import calibration_for_model
 from trex.twin import attach_twin
 
@@ -52,7 +52,7 @@ def test_twin_plant_reports_the_model_pose_through_the_sdk():
     chain = VirtualChain({j.servo_id: MODELS[j.servo_model] for j in calib.joints})
     twin = attach_twin(chain, calib, built("rig"))
     with VirtualBus(chain) as vbus:
-        port = sdk.PortHandler(vbus.path)
+        port = patient_port(vbus.path)
         port.openPort()
         port.setBaudRate(1_000_000)
         ph = sdk.PacketHandler(2.0)
@@ -98,7 +98,10 @@ def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path):
 
     out = trex.parity(g, seconds=10, clock="loop", on_tick=stall_once).to_dict()
     assert out["seconds"] == 10 and out["clock"] == "loop"
-    assert 540 <= out["ticks_compared"] <= 597 and out["deploy_overruns"] >= 1
+    # Every period is compared or counted as skipped; the 80 ms stall skips at least 4.
+    # How many others a busy machine skips is its own business, not this test's.
+    assert out["ticks_compared"] + out["deploy_missed_periods"] >= 600
+    assert 300 <= out["ticks_compared"] <= 596 and out["deploy_overruns"] >= 1
     assert out["joint_rms_deg"] <= 1.5, out  # ≈ 1.9–2.2° if skipped periods are dropped
     # the same servos on both sides: the two bodies get equally far, and end as near the goal
     assert out["direct_travel_m"] > 0 and out["twin_travel_m"] > 0
@@ -135,14 +138,17 @@ def test_full_hil_path_emulate_twin_then_deploy_with_twin_body(tmp_path):
         body = emu.stdout.readline().strip().split(" ", 1)[1]
         r = subprocess.run([sys.executable, "-m", "trex.cli", "deploy", "--port", port,
                             "--genome", str(g), "--calibration", str(cal), "--duration", "2",
-                            "--max-speed", "6", "--body", f"twin:{body}", "--json"],
+                            "--max-speed", "6", "--body", f"twin:{body}", "--json",
+                            "--pose-stale", "5"],  # a busy machine must not decide it
                            capture_output=True, text=True, timeout=120)
     finally:
         emu.terminate()
         emu.wait(timeout=30)
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout.strip().splitlines()[-1])
-    assert rep["outcome"] == "completed" and rep["ticks"] >= 100
+    # every period of the 2 s is run or counted as skipped (a busy machine skips some)
+    assert rep["outcome"] == "completed" and rep["ticks"] + rep["missed_periods"] >= 119
+    assert rep["ticks"] >= 30
     assert rep["goals_outside_limits"] == 0 and rep["final_torque"] == "off"
 
 

@@ -176,6 +176,18 @@ class StoppingLoop(HookedLoop):
             self.stop_event.set()
 
 
+class CallingLoop(HookedLoop):
+    """The real-time loop that calls `call()` before step `at` (e.g. a link dies)."""
+
+    def __init__(self, at: int, call):
+        super().__init__()
+        self.at, self.call = at, call
+
+    def before(self, n: int) -> None:
+        if n == self.at:
+            self.call()
+
+
 class CtrlCLoop(HookedLoop):
     """The real-time loop with Ctrl-C pressed before step `at`."""
 
@@ -200,7 +212,9 @@ def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
     assert "Bus Watchdog stopped servo(s) 1 (left_hip)" in report.outcome
     assert report.final_torque == "off"
     assert all(s.get("torque_enable") == 0 for s in chain.servos)
-    assert report.ticks < 60  # found within half a second of the stall
+    # found at the next watchdog read-back (every 30 ticks), or the one after if that
+    # single reply is lost on a busy machine
+    assert report.ticks < 90
 
 
 def test_ctrl_c_in_the_library_is_interrupted_not_completed(tmp_path):
@@ -288,6 +302,40 @@ def test_a_kill_at_any_instant_resumes_to_the_uninterrupted_result(tmp_path, who
     assert not RunFolder(out).leftovers() and not (out / ".lock").exists()
 
 
+class CtrlCFolder(RunFolder):
+    """Ctrl-C arrives after the first rename of generation 2's commit."""
+
+    generation = 0
+
+    def commit(self, cp, best_meta):
+        self.generation = cp.generation
+        super().commit(cp, best_meta)
+
+    def _renamed(self, name):
+        super()._renamed(name)
+        if name == "checkpoint.npz" and self.generation == 2:
+            os.kill(os.getpid(), signal.SIGINT)
+
+
+def test_ctrl_c_between_the_renames_waits_until_all_three_are_done(tmp_path):
+    out = tmp_path / "run"
+    folder = CtrlCFolder(out)
+    folder.acquire()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            evolve_in(folder, 4)
+    finally:
+        os.close(folder._lock_fd)
+    # the interrupt landed after the commit: history and best at generation 2, as the
+    # checkpoint is, and nothing half-done
+    assert len(rows(out)) == 2
+    _, meta = genome_io.load(out / "best.npz")
+    cp = np.load(out / "checkpoint.npz", allow_pickle=False)
+    assert json.loads(str(cp["meta"]))["generation"] == 2
+    assert meta.fitness == pytest.approx(json.loads(str(cp["meta"]))["best_fitness"])
+    assert not RunFolder(out).leftovers()
+
+
 def test_a_real_sigkill_then_resume_matches(tmp_path):
     flags = ["--population", "8", "--steps", "600", "--seed", "4", "--workers", "1",
              "--generations", "6"]
@@ -373,9 +421,9 @@ def test_a_stop_event_is_interrupted_and_a_stop_before_torque_energises_nothing(
 def test_a_lost_body_link_is_a_safe_stop(tmp_path):
     with trex.emulate(model="rig", plant="twin") as emu:
         body = emu.body_path
-        threading.Timer(1.0, emu.body.close).start()  # the twin's stream dies mid-run
         report = trex.deploy(emu.port, _rig_genome(tmp_path), emu.calibration_path,
-                             duration_s=5, body=f"twin:{body}", max_speed=6)
+                             duration_s=5, body=f"twin:{body}", max_speed=6,
+                             loop=CallingLoop(at=30, call=emu.body.close))  # dies mid-run
     assert report.exit_code == 3, report.outcome
     assert "body state" in report.outcome or "lost" in report.outcome
     assert report.final_torque == "off" and report.ticks < 5 * 60

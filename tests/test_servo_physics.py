@@ -189,12 +189,12 @@ def test_a_pendulum_on_the_pty_reports_what_the_model_computes():
     import dynamixel_sdk as sdk
 
     import trex
-    from tests.conftest import wait_until
+    from tests.conftest import patient_port, wait_until
 
     a = {n: it.address for n, it in MODELS["xm430"].items.items()}
     with trex.emulate(servos=1, servo_model="xm430", plant="pendulum", arm_mass_kg=0.5,
                       arm_length_m=0.1, baud=1_000_000) as chain:
-        port = sdk.PortHandler(chain.port)
+        port = patient_port(chain.port)
         assert port.openPort() and port.setBaudRate(1_000_000)
         ph = sdk.PacketHandler(2.0)
         try:

@@ -13,23 +13,9 @@ from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from hw.virtual.faults import FaultInjector, parse_faults
 from hw.virtual.plant import KinematicServoPlant
-from tests.conftest import wait_until
+from tests.conftest import patient_port, wait_until
 
 ADDR = {name: it.address for name, it in XL430_W250.items.items()}
-
-
-class PatientPort(sdk.PortHandler):
-    """The SDK waits about 34 ms of wall clock for a reply (its 16 ms USB latency allowance
-    twice, plus 2 ms). A virtual servo's thread starved of CPU on a loaded machine can miss
-    that, and a read returns 0 (seen once in CI while evaluations ran beside it). These tests
-    check what the firmware answers, not how fast, so they allow 100 ms twice."""
-
-    ALLOWANCE_MS = 100.0
-
-    def setPacketTimeout(self, packet_length):
-        self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = (self.tx_time_per_byte * packet_length
-                               + 2 * self.ALLOWANCE_MS + 2.0)
 
 
 @pytest.fixture
@@ -46,7 +32,7 @@ def bus_factory():
             s.set("return_delay_time", 0)
         bus = VirtualBus(chain, **kw)
         bus.start()
-        port = PatientPort(bus.path)
+        port = patient_port(bus.path)
         assert port.openPort() and port.setBaudRate(1_000_000)
         opened.append((bus, port))
         return chain, port, sdk.PacketHandler(2.0)
@@ -256,7 +242,7 @@ def test_bus_watchdog_stops_a_servo_whose_host_goes_quiet(bus_factory):
 @pytest.mark.parametrize("faults, expected", [
     ("drop@1", sdk.COMM_RX_TIMEOUT),
     ("crc@1", sdk.COMM_RX_CORRUPT),
-    ("delay=400@1", sdk.COMM_RX_TIMEOUT),  # PatientPort waits ~202 ms
+    ("delay=400@1", sdk.COMM_RX_TIMEOUT),  # patient_port waits ~202 ms
     ("silent@1", sdk.COMM_RX_TIMEOUT),
 ])
 def test_each_fault_as_the_sdk_reports_it(bus_factory, faults, expected):

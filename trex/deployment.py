@@ -208,7 +208,7 @@ def open_body(spec: str, start: BodyState, built: Any = None, tags: str | None =
               camera_calibration: str | None = None, imu: str | None = None,
               pose_stale_s: float = 0.5) -> tuple[BodySource, Callable[[], None] | None]:
     """The body-state source `spec` names (static, imu:PORT, twin:PATH, camera:SOURCE) and
-    its closer."""
+    its closer; a live source silent for `pose_stale_s` makes a safe stop."""
     if spec.startswith("camera"):
         return _camera_body(spec, built, tags, camera_calibration, imu, pose_stale_s)
     if tags is not None or camera_calibration is not None or imu is not None:
@@ -218,7 +218,7 @@ def open_body(spec: str, start: BodyState, built: Any = None, tags: str | None =
     if spec.startswith("imu:") and len(spec) > 4:
         from hw.imu import SerialImu
 
-        sensor = SerialImu(spec[4:])
+        sensor = SerialImu(spec[4:], stale_s=pose_stale_s)
         if not sensor.wait_first():
             sensor.close()
             raise ConfigError(f"body {spec}: no valid IMU line (PITCH_DEG,ROLL_DEG) within 2 s; "
@@ -230,7 +230,7 @@ def open_body(spec: str, start: BodyState, built: Any = None, tags: str | None =
         if not spec.startswith("twin:") or len(spec) == 5:
             raise ConfigError("body twin needs the body link path: twin:/dev/pts/N (the "
                               "second line 'trex emulate --plant twin' prints)")
-        link = BodyLink(spec[5:], start)
+        link = BodyLink(spec[5:], start, stale_s=pose_stale_s)
         return link, link.close
     raise ConfigError(f"body {spec!r}: use static, imu:PORT, twin:PATH or camera:SOURCE")
 
@@ -254,7 +254,7 @@ def _camera_body(spec: str, built: Any, tags: str | None, camera_calibration: st
     if imu is not None:
         from hw.imu import SerialImu
 
-        sensor = SerialImu(imu)
+        sensor = SerialImu(imu, stale_s=pose_stale_s)
         if not sensor.wait_first():
             sensor.close()
             raise ConfigError(f"imu {imu}: no valid IMU line (PITCH_DEG,ROLL_DEG) within 2 s; "
@@ -316,8 +316,9 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
     it as "interrupted". Bad files or settings raise ConfigError before any torque.
     `status` receives a live status line once a second; `loop` and `stop` are injectable.
     `body` "camera:SOURCE" needs `tags` (TAGS.toml) and `camera_calibration` (CAM.json);
-    `imu` (a port) then gives pitch and roll instead of the rig tag; a pose older than
-    `pose_stale_s` makes a safe stop. `warn` hears, before any torque, what the run will
+    `imu` (a port) then gives pitch and roll instead of the rig tag. A body state older
+    than `pose_stale_s` (the camera's pose, the IMU's line, the twin's link) makes a
+    safe stop. `warn` hears, before any torque, what the run will
     lack (the same lines are the report's `warnings`).
     """
     check_range("duration_s", duration_s, 0, MAX_DURATION_S, " s")

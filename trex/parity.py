@@ -61,6 +61,8 @@ class ParityReport:
     deploy_overruns: int
     clock: str
     genome: str
+    # periods the deployment loop skipped after overruns: ticks_compared + this = every tick
+    deploy_missed_periods: int = 0
     # body "camera": the camera's torso position against the twin's at the same instant
     localization_rms_m: float | None = None
     localization_max_m: float | None = None
@@ -293,6 +295,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
         direct_final_eye_distance_m=eye_a,
         twin_final_eye_distance_m=eye_b,
         deploy_overruns=stats.overruns, clock=clock, genome=str(genome),
+        deploy_missed_periods=stats.missed_periods,
         localization_rms_m=figures.get("localization_rms_m"),
         localization_max_m=figures.get("localization_max_m"),
         pose_age_p99_ms=figures.get("pose_age_p99_ms"), camera_fps=figures.get("camera_fps"))

@@ -26,8 +26,10 @@ import io
 import json
 import math
 import os
+import signal
 import socket
 import tempfile
+import threading
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -62,6 +64,28 @@ class Checkpoint:
     @property
     def generation(self) -> int:
         return len(self.history)
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Ctrl-C and SIGTERM wait until the block is done, then are delivered: an interrupt
+    between the renames would leave checkpoint.npz at one generation and history.csv and
+    best.npz at the one before. (A signal mask would not do: Python runs its handlers in
+    the main thread whichever thread the kernel picks, so the handlers are swapped
+    instead.) Handlers can only be set in the main thread; elsewhere nothing is held."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+    before = {s: signal.signal(s, lambda signum, _frame: pending.append(signum))
+              for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        for signum in pending:
+            signal.raise_signal(signum)
 
 
 class RunFolder:
@@ -211,10 +235,11 @@ class RunFolder:
             prepared.append((BEST, best))
             with open(best, "wb") as f:
                 genome_io.write(f, cp.best_genome, best_meta)
-            for name, tmp in list(prepared):
-                os.replace(tmp, self.file(name))
-                prepared.remove((name, tmp))
-                self._renamed(name)
+            with _signals_held():
+                for name, tmp in list(prepared):
+                    os.replace(tmp, self.file(name))
+                    prepared.remove((name, tmp))
+                    self._renamed(name)
         except OSError as e:
             raise FileFormatError(f"{self.path}: cannot write the run's files "
                                   f"({e.strerror})") from None

@@ -33,8 +33,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--camera-calibration", metavar="CAM.json",
                    help="with --body camera: the camera's intrinsics (trex calibrate --camera)")
     p.add_argument("--pose-stale", type=float, default=None, metavar="S",
-                   help="with --body camera: a pose older than this stops the run safely, "
-                        "(0, 10] s (default 0.5)")
+                   help="with a live body (camera, imu, twin): a body state older than "
+                        "this stops the run safely, (0, 10] s (default 0.5)")
     p.add_argument("--imu", metavar="PORT",
                    help="with --body camera: pitch and roll from this IMU, not the rig tag")
     p.add_argument("--dry-run", action="store_true", help="read and compute, never write goals")
@@ -49,8 +49,9 @@ def run(args: argparse.Namespace) -> int:
     from controller.errors import ConfigError
     from trex.deployment import deploy
 
-    if args.pose_stale is not None and not args.body.startswith("camera"):
-        raise ConfigError("--pose-stale is the camera's stale limit: it needs --body camera:…")
+    if args.pose_stale is not None and args.body == "static":
+        raise ConfigError("--pose-stale is a live body's stale limit: it needs --body "
+                          "camera:…, imu:… or twin:…")
 
     live = [False]
 
