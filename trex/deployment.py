@@ -111,7 +111,11 @@ class DeploySession:
 
     def __init__(self, bus: DynamixelBus, calibration: Calibration, vector: np.ndarray,
                  brain: BrainConfig, stance: np.ndarray, body: BodySource,
-                 options: DriverOptions | None = None):
+                 options: DriverOptions | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        # `clock` times the goals' slew limit: the servos' own time (the wall clock on a
+        # rig; parity's loop clock when the twin runs on the loop's deadlines)
+        self.clock = clock
         self.bus, self.calibration, self.vector = bus, calibration, vector
         self.brain, self.stance, self.body = brain, stance, body
         self.options = options or DriverOptions()
@@ -129,7 +133,8 @@ class DeploySession:
                 raise ConfigError(f"servo {j.servo_id} ({j.joint}) is an "
                                   f"{models[j.servo_id].name}, the calibration says "
                                   f"{j.servo_model}")
-        joints = DynamixelJoints(self.bus, JointConverter(calib), models, self.options)
+        joints = DynamixelJoints(self.bus, JointConverter(calib), models, self.options,
+                                 self.clock)
         self.joints = joints
         joints.configure()
         self.controller = Controller(self.vector, self.brain, joints.joint_names, joints.limits,

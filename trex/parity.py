@@ -161,7 +161,8 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
                 source, close_source = _camera_source(chain, twin, built, camera,
                                                      pose_stale_s)
             session = DeploySession(bus, calib, vec, brain, twin.world.data.ctrl.copy(),
-                                    source, DriverOptions(max_speed_rad_s=max_speed))
+                                    source, DriverOptions(max_speed_rad_s=max_speed),
+                                    clock=loop_clock or time.monotonic)
             try:
                 session.start()
 
