@@ -60,6 +60,8 @@ SWEEP_S = 6.0
 SWING_LIFT_RAD = 1.0
 SWING_S = 4.0
 VELOCITY_WEIGHT_S = 0.05
+# The fit's restarts: how far each moves the first fit's friction back to the datasheet's.
+RESTARTS: tuple[float, ...] = (0.5, 0.25)
 FIT_RANGE = 4.0  # the mechanics are fitted within ÷ 4 … × 4 of the datasheet defaults
 MECHANICS = ("armature_kgm2", "friction_coulomb_nm", "friction_stribeck_nm",
              "friction_viscous_nms", "gearbox_efficiency")
@@ -324,15 +326,21 @@ def fit(rec: Recording, servo_model: str, model: ServoModel, arm: Load
     # kinks and the fit stopped early, viscous traded against Coulomb friction.
     options = {"diff_step": 0.01, "max_nfev": 80, "xtol": 1e-6, "ftol": 1e-8, "bounds": box}
     sol = least_squares(residual, x0, **options)
-    # A second start halfway back to the datasheet's friction: the cost has local minima
-    # where one friction term runs away (Stribeck 6.5 × once); the lower cost is kept.
+    evaluations = int(sol.nfev)
+    # More starts from the first fit, its friction moved back towards the datasheet's by
+    # each fraction: the cost has separate basins where one friction term runs away
+    # (Stribeck 6.5 x, 2.9 x and 0.71 x seen, the last at 30 x the minimum's cost, the
+    # rest within 2 %) and a difference step cannot cross the cliff between them (the
+    # static friction decides whether the shaft breaks free on each step). Lowest kept.
     friction = [MECHANICS.index(n) for n in MECHANICS if n.startswith("friction")]
-    x1 = sol.x.copy()
-    x1[friction] = 0.5 * (x1[friction] + x0[friction])
-    again = least_squares(residual, x1, **options)
-    evaluations = int(sol.nfev + again.nfev)
-    if again.cost < sol.cost:
-        sol = again
+    first = sol.x
+    for back in RESTARTS:
+        x1 = first.copy()
+        x1[friction] = (1 - back) * x1[friction] + back * x0[friction]
+        again = least_squares(residual, x1, **options)
+        evaluations += int(again.nfev)
+        if again.cost < sol.cost:
+            sol = again
     fitted = params_of(sol.x)
     return fitted, {"electrics": {"resistance_ohm": r, "kt_nm_per_a": kt},
                     "fit_evaluations": evaluations}
