@@ -123,6 +123,18 @@ def test_deploy_with_the_camera_body_reports_the_camera(tmp_path):
     assert "frames_lost" in out and "frames_late" in out
 
 
+def test_parity_refuses_a_stale_limit_without_the_camera(capsys):
+    from trex.cli import main
+
+    assert main(["parity", "--genome", "results/first/tail/best.npz", "--seconds", "1",
+                 "--pose-stale", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "add body camera" in err and err.count("\n") == 1
+    assert main(["parity", "--genome", "results/first/tail/best.npz", "--body", "camera",
+                 "--pose-stale", "11"]) == 2
+    assert "--pose-stale must be in (0, 10] s" in capsys.readouterr().err
+
+
 def test_a_frame_is_late_after_twice_the_cameras_usual_interval():
     from trex.camera_body import FrameTimer
 

@@ -321,10 +321,13 @@ def test_ctrl_c_between_the_renames_waits_until_all_three_are_done(tmp_path):
     out = tmp_path / "run"
     folder = CtrlCFolder(out)
     folder.acquire()
+    # Python's own Ctrl-C handler, whatever an earlier test in this process installed
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
             evolve_in(folder, 4)
     finally:
+        signal.signal(signal.SIGINT, previous)
         os.close(folder._lock_fd)
     # the interrupt landed after the commit: history and best at generation 2, as the
     # checkpoint is, and nothing half-done

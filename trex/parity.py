@@ -266,6 +266,8 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
         raise ConfigError(f"body {body!r}: choose twin (perfect knowledge) or camera")
     if body != "camera" and camera != "960x720@10":
         raise ConfigError("camera sets the rendered camera of body camera; add body camera")
+    if body != "camera" and pose_stale_s != 0.5:
+        raise ConfigError("pose_stale_s is the camera pose's stale limit; add body camera")
     built = rig_model(servo_params)
     truth = rig_model(truth_params, "truth_params") if truth_params is not None else built
     truth_servo = read_parameters(truth_params)[1] if truth_params is not None else None
