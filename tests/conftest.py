@@ -64,13 +64,14 @@ def reap(proc) -> None:
         proc.communicate()
 
 
-def _patient_timeout(self, packet_length):
+PATIENT_ALLOWANCE_MS = 100.0
+
+
+def patient_timeout(self, packet_length):
+    """dynamixel-sdk's PortHandler.setPacketTimeout with 100 ms allowed twice (below)."""
     self.packet_start_time = self.getCurrentTime()
     self.packet_timeout = (self.tx_time_per_byte * packet_length
                            + 2 * PATIENT_ALLOWANCE_MS + 2.0)
-
-
-PATIENT_ALLOWANCE_MS = 100.0
 
 
 def patient_port(path: str):
@@ -82,7 +83,7 @@ def patient_port(path: str):
     import dynamixel_sdk as sdk
 
     class PatientPort(sdk.PortHandler):
-        setPacketTimeout = _patient_timeout
+        setPacketTimeout = patient_timeout
 
     return PatientPort(path)
 
@@ -91,4 +92,4 @@ def be_patient(port) -> None:
     """The same allowance on an opened port handler (e.g. DynamixelBus.port)."""
     import types
 
-    port.setPacketTimeout = types.MethodType(_patient_timeout, port)
+    port.setPacketTimeout = types.MethodType(patient_timeout, port)

@@ -18,7 +18,7 @@ from hw.control_table import MODELS
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from hw.virtual.faults import FaultInjector, parse_faults
-from tests.conftest import be_patient, wait_until
+from tests.conftest import be_patient, patient_timeout, wait_until
 from trex.cli import main
 from trex.models import calibration_for_model
 
@@ -78,8 +78,9 @@ def test_normal_run(rig, genome_file, capsys):
     chain, port, cal = rig()
     code, rep = deploy(port, genome_file, cal, duration_s=2)
     assert code == 0 and rep["outcome"] == "completed"
-    # every period of the 2 s is run or counted as skipped (a busy machine skips some)
-    assert rep["ticks"] + rep["missed_periods"] >= 119 and rep["ticks"] >= 30
+    # More than half the 120 periods ran: a loop whose every tick overran would run 60 at
+    # most; a busy machine skips some (89 seen with both cores busy elsewhere).
+    assert rep["ticks"] > 60
     assert rep["goals_outside_limits"] == 0
     for key in ("overruns", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms",
                 "bus_errors", "max_temperature_c", "min_voltage_v", "overrun_log"):
@@ -149,17 +150,18 @@ def test_hold_keeps_torque(rig, genome_file, capsys):
 
 @pytest.mark.parametrize("faults, counted", [("drop:0.05", True), ("crc:0.05", True),
                                              ("delay=40:0.02", True), ("garbage:0.05", False)])
-def test_occasional_bus_faults_are_retried(rig, genome_file, capsys, faults, counted):
+def test_occasional_bus_faults_are_retried(rig, genome_file, capsys, faults, counted,
+                                           monkeypatch):
+    if not counted:  # nothing may count here, so a starved servo thread must not either
+        from hw.bus import WaitingPortHandler
+
+        monkeypatch.setattr(WaitingPortHandler, "setPacketTimeout", patient_timeout)
     chain, port, cal = rig(faults, seed=1)
     code, rep = deploy(port, genome_file, cal, duration_s=1.5)
     assert code == 0 and rep["outcome"] == "completed", rep
     # Lost or corrupt replies are retried and counted; garbage before a reply is skipped
-    # by the SDK's header search and costs nothing: nothing corrupt, no short reply. (A
-    # timeout can come from a servo thread starved on a busy machine, not from garbage.)
-    if counted:
-        assert sum(rep["bus_errors"].values()) > 0, rep["bus_errors"]
-    else:
-        assert set(rep["bus_errors"]) <= {"timeout"}, rep["bus_errors"]
+    # by the SDK's header search and costs nothing.
+    assert (sum(rep["bus_errors"].values()) > 0) == counted, rep["bus_errors"]
     assert rep["goals_outside_limits"] == 0  # … and nothing went out of bounds
     assert all(s.get("torque_enable") == 0 for s in chain.servos)
 
@@ -326,3 +328,15 @@ def test_a_genome_that_turns_hip_yaws_is_refused_before_torque(rig, tmp_path, ca
     err = capsys.readouterr().err
     assert "hip yaw" in err and "rig" in err and err.count("\n") == 1
     assert chain.packets_handled == 0 and not any(s.torque_on for s in chain.servos)
+
+
+def test_a_stale_limit_needs_a_live_body(tmp_path, capsys):
+    from controller.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="live body's stale limit"):
+        trex.deploy("/nonexistent/port", "results/first/tail/best.npz", tmp_path / "c.json",
+                    pose_stale_s=2.0)
+    assert main(["deploy", "--port", "/nonexistent/port", "--genome",
+                 "results/first/tail/best.npz", "--calibration", str(tmp_path / "c.json"),
+                 "--pose-stale", "2"]) == 2
+    assert "--pose-stale is a live body's stale limit" in capsys.readouterr().err

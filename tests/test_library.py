@@ -22,8 +22,8 @@ def test_the_documented_contract(tmp_path):
         assert isinstance(chain.calibration_path, str)
         d = trex.deploy(port=chain.port, genome=TAIL, calibration=chain.calibration_path,
                         duration_s=2.0)
-        # every period of the 2 s is run or counted as skipped (a busy machine skips some)
-        assert d.ticks + d.missed_periods >= 119 and d.ticks >= 30
+        # more than half the 120 periods ran (not every tick overran; a busy machine skips some)
+        assert d.ticks > 60
         assert d.final_torque == "off" and d.outcome == "completed"
         assert d.to_dict()["ticks"] == d.ticks
         calibration = chain.calibration_path

@@ -98,10 +98,10 @@ def test_parity_sim_vs_deployment_path_through_a_host_stall(tmp_path):
 
     out = trex.parity(g, seconds=10, clock="loop", on_tick=stall_once).to_dict()
     assert out["seconds"] == 10 and out["clock"] == "loop"
-    # Every period is compared or counted as skipped; the 80 ms stall skips at least 4.
-    # How many others a busy machine skips is its own business, not this test's.
-    assert out["ticks_compared"] + out["deploy_missed_periods"] >= 600
-    assert 300 <= out["ticks_compared"] <= 596 and out["deploy_overruns"] >= 1
+    # The 80 ms stall skips at least 4 periods; more than half of the 600 ran (a loop whose
+    # every tick overran would run 300 at most; how many a busy machine skips is its own).
+    assert 300 < out["ticks_compared"] <= 596 and out["deploy_overruns"] >= 1
+    assert out["deploy_missed_periods"] >= 4
     assert out["joint_rms_deg"] <= 1.5, out  # ≈ 1.9–2.2° if skipped periods are dropped
     # the same servos on both sides: the two bodies get equally far, and end as near the goal
     assert out["direct_travel_m"] > 0 and out["twin_travel_m"] > 0
@@ -146,9 +146,8 @@ def test_full_hil_path_emulate_twin_then_deploy_with_twin_body(tmp_path):
         emu.wait(timeout=30)
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout.strip().splitlines()[-1])
-    # every period of the 2 s is run or counted as skipped (a busy machine skips some)
-    assert rep["outcome"] == "completed" and rep["ticks"] + rep["missed_periods"] >= 119
-    assert rep["ticks"] >= 30
+    # more than half the 120 periods ran (not every tick overran; a busy machine skips some)
+    assert rep["outcome"] == "completed" and rep["ticks"] > 60
     assert rep["goals_outside_limits"] == 0 and rep["final_torque"] == "off"
 
 

@@ -43,6 +43,7 @@ from trex.genomes import read_genome
 OUTCOME_COMPLETED, OUTCOME_INTERRUPTED = "completed", "interrupted"
 EXIT_SAFE_STOP = 3
 MAX_DURATION_S = 86_400.0
+DEFAULT_POSE_STALE_S = 0.5  # a live body silent this long is a safe stop (docs/camera.md)
 MAX_SPEED_RAD_S = 20.0  # goal slew limit; an XL430 turns at most ≈ 6 rad/s
 # Each ends the loop at its next deadline (never mid-transaction): Ctrl-C too.
 STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
@@ -211,7 +212,8 @@ def standing_body(model: str, scale: float) -> tuple[np.ndarray, BodyState, Any]
 
 def open_body(spec: str, start: BodyState, built: Any = None, tags: str | None = None,
               camera_calibration: str | None = None, imu: str | None = None,
-              pose_stale_s: float = 0.5) -> tuple[BodySource, Callable[[], None] | None]:
+              pose_stale_s: float = DEFAULT_POSE_STALE_S
+              ) -> tuple[BodySource, Callable[[], None] | None]:
     """The body-state source `spec` names (static, imu:PORT, twin:PATH, camera:SOURCE) and
     its closer; a live source silent for `pose_stale_s` makes a safe stop."""
     if spec.startswith("camera"):
@@ -312,7 +314,7 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
            loop: RealtimeLoop | None = None,
            stop: threading.Event | None = None, tags: str | os.PathLike[str] | None = None,
            camera_calibration: str | os.PathLike[str] | None = None,
-           imu: str | None = None, pose_stale_s: float = 0.5,
+           imu: str | None = None, pose_stale_s: float | None = None,
            warn: Callable[[str], None] | None = None) -> DeployReport:
     """Run `genome` on the servos at `port` for `duration_s`; the report of what happened.
 
@@ -322,14 +324,20 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
     `status` receives a live status line once a second; `loop` and `stop` are injectable.
     `body` "camera:SOURCE" needs `tags` (TAGS.toml) and `camera_calibration` (CAM.json);
     `imu` (a port) then gives pitch and roll instead of the rig tag. A body state older
-    than `pose_stale_s` (the camera's pose, the IMU's line, the twin's link) makes a
-    safe stop. `warn` hears, before any torque, what the run will
+    than `pose_stale_s` (the camera's pose, the IMU's line, the twin's link; None: 0.5 s)
+    makes a safe stop. `warn` hears, before any torque, what the run will
     lack (the same lines are the report's `warnings`).
     """
     check_range("duration_s", duration_s, 0, MAX_DURATION_S, " s")
     check_range("max_speed", max_speed, 0, MAX_SPEED_RAD_S, " rad/s")
     check_baud(baud)
-    check_range("pose_stale_s", pose_stale_s, 0, 10.0, " s")
+    if pose_stale_s is None:
+        pose_stale_s = DEFAULT_POSE_STALE_S
+    elif body == "static":
+        raise ConfigError("pose_stale_s is a live body's stale limit: it needs body "
+                          "camera:…, imu:… or twin:…")
+    else:
+        check_range("pose_stale_s", pose_stale_s, 0, 10.0, " s")
     if hold and dry_run:
         raise ConfigError("hold and dry_run together: a dry run never turns torque on, so "
                           "there is nothing to hold")

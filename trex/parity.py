@@ -31,7 +31,7 @@ from hw.servo_physics import ServoParameters
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from sim.builder import BuiltModel
-from trex.deployment import DeploySession, check_range
+from trex.deployment import DEFAULT_POSE_STALE_S, DeploySession, check_range
 from trex.genomes import read_genome
 from trex.models import calibration_for_model
 from trex.twin import TwinPlant, attach_twin
@@ -61,7 +61,8 @@ class ParityReport:
     deploy_overruns: int
     clock: str
     genome: str
-    # periods the deployment loop skipped after overruns: ticks_compared + this = every tick
+    # periods the deployment loop skipped after overruns: ticks_compared + this ≥ the ticks
+    # (the last overrun can skip periods past the end)
     deploy_missed_periods: int = 0
     # body "camera": the camera's torso position against the twin's at the same instant
     localization_rms_m: float | None = None
@@ -241,7 +242,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
            servo_params: str | os.PathLike[str] | None = None,
            truth_params: str | os.PathLike[str] | None = None,
            body: str = "twin", camera: str = "960x720@10",
-           pose_stale_s: float = 0.5) -> ParityReport:
+           pose_stale_s: float | None = None) -> ParityReport:
     """Run `genome` on the rig model directly and through the deployment path on the twin
     for `seconds`; the joint-trajectory difference. `clock` is the twin's time ("wall" as a
     rig would, "loop": the loop's deadlines); `loop` and `on_tick` are injectable.
@@ -251,7 +252,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     PID, PWM, back-EMF, Stribeck) with those parameters: the stand-in for real servos.
     `body` "camera": the controller sees the twin through its rendered camera at `camera`
     (WxH@FPS) and the tags, and the report adds the localization figures; a camera pose
-    older than `pose_stale_s` is a safe stop there, as in `deploy`."""
+    older than `pose_stale_s` (None: deploy's 0.5 s) is a safe stop there, as in `deploy`."""
     from trex.servos import read_parameters, rig_model
 
     if isinstance(seconds, bool) or not isinstance(seconds, int | float) or \
@@ -259,14 +260,15 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
         raise ConfigError(f"seconds must be in [{MIN_SECONDS:g}, {MAX_SECONDS:g}] s, got "
                           f"{seconds}")
     check_range("max_speed", max_speed, 0, 20.0, " rad/s")
-    check_range("pose_stale_s", pose_stale_s, 0, 10.0, " s")
+    if pose_stale_s is not None:
+        check_range("pose_stale_s", pose_stale_s, 0, 10.0, " s")
     if clock not in CLOCKS:
         raise ConfigError(f"clock {clock!r}: choose wall or loop")
     if body not in ("twin", "camera"):
         raise ConfigError(f"body {body!r}: choose twin (perfect knowledge) or camera")
     if body != "camera" and camera != "960x720@10":
         raise ConfigError("camera sets the rendered camera of body camera; add body camera")
-    if body != "camera" and pose_stale_s != 0.5:
+    if body != "camera" and pose_stale_s is not None:
         raise ConfigError("pose_stale_s is the camera pose's stale limit; add body camera")
     built = rig_model(servo_params)
     truth = rig_model(truth_params, "truth_params") if truth_params is not None else built
@@ -283,7 +285,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
     b, torso_b, eye_b, stats = deployed(truth, g.vector, brain, calib, ticks, max_speed, clock,
                                  loop, on_tick, truth_servo,
                                  camera if body == "camera" else None, figures,
-                                 pose_stale_s)
+                                 DEFAULT_POSE_STALE_S if pose_stale_s is None else pose_stale_s)
     seen = ~np.isnan(b).any(axis=1)  # ticks the deployment loop skipped are not compared
     diff = np.degrees(b[seen] - a[seen])
     per_joint = np.sqrt(np.mean(diff**2, axis=0))

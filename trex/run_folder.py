@@ -72,18 +72,22 @@ def _signals_held() -> Iterator[None]:
     between the renames would leave checkpoint.npz at one generation and history.csv and
     best.npz at the one before. (A signal mask would not do: Python runs its handlers in
     the main thread whichever thread the kernel picks, so the handlers are swapped
-    instead.) Handlers can only be set in the main thread; elsewhere nothing is held."""
+    instead.) Handlers can only be set in the main thread; elsewhere nothing is held, nor
+    is a signal whose handler was installed from C (it could not be put back). If the
+    first held signal's handler raises, the others are not delivered; a generation split
+    by a harder kill is repaired on resume all the same."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     pending: list[int] = []
+    held = [s for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) is not None]
     before = {s: signal.signal(s, lambda signum, _frame: pending.append(signum))
-              for s in (signal.SIGINT, signal.SIGTERM)}
+              for s in held}
     try:
         yield
     finally:
         for sig, handler in before.items():
-            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+            signal.signal(sig, handler)
         for signum in pending:
             signal.raise_signal(signum)
 

@@ -46,12 +46,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.errors import ConfigError
     from trex.deployment import deploy
-
-    if args.pose_stale is not None and args.body == "static":
-        raise ConfigError("--pose-stale is a live body's stale limit: it needs --body "
-                          "camera:…, imu:… or twin:…")
 
     live = [False]
 
@@ -66,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
                     duration_s=args.duration, body=args.body, max_speed=args.max_speed,
                     dry_run=args.dry_run, hold=args.hold, status=status, tags=args.tags,
                     camera_calibration=args.camera_calibration, imu=args.imu,
-                    pose_stale_s=0.5 if args.pose_stale is None else args.pose_stale,
+                    pose_stale_s=args.pose_stale,
                     warn=warn)
     if live[0]:
         print(file=sys.stderr)  # end the live status line

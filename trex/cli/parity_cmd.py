@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "its rendered camera and AprilTags (adds localization figures)")
     p.add_argument("--camera", default="960x720@10", metavar="WxH@FPS",
                    help="with --body camera: the rendered camera (default 960x720@10)")
-    p.add_argument("--pose-stale", type=float, default=0.5, metavar="S",
+    p.add_argument("--pose-stale", type=float, default=None, metavar="S",
                    help="with --body camera: a pose older than S seconds is a safe stop, "
                         "as in deploy (default 0.5)")
     p.add_argument("--json", action="store_true")
