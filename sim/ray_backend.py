@@ -7,6 +7,9 @@ Workers rebuild the model from its variant name (an MjModel is not sent over the
 
 from __future__ import annotations
 
+import signal
+import threading
+
 import numpy as np
 
 from controller.errors import ConfigError
@@ -49,6 +52,10 @@ class RayEvaluation:
             raise ConfigError("backend ray needs Ray: pip install 'trex-gait[cluster]'") from None
         self.ray = ray
         if not ray.is_initialized():
+            # ray.init installs its own SIGTERM handler (sys.exit): the caller's, e.g.
+            # `trex evolve`'s "interrupted after generation N ... --resume", is put back.
+            main = threading.current_thread() is threading.main_thread()
+            sigterm = signal.getsignal(signal.SIGTERM) if main else None
             try:
                 if address:
                     ray.init(address=address, include_dashboard=False, log_to_driver=False)
@@ -57,6 +64,9 @@ class RayEvaluation:
             except (ConnectionError, ValueError, RuntimeError) as e:
                 raise ConfigError(f"cannot reach a Ray cluster at {address or 'local'}: {e}; "
                                   f"start one with 'ray start --head' or drop --address") from None
+            finally:
+                if sigterm is not None:
+                    signal.signal(signal.SIGTERM, sigterm)
         self.remote = ray.remote(_evaluate_chunk)
         self.args = (model, scale, brain, steps, early_stop, fall_rule, objective, aggregate)
         self.weights = dict(shortfall_weights or {})

@@ -185,9 +185,16 @@ def test_ray_backend_matches_local(tmp_path):
     with PopulationEvaluator(half_step(b), BrainConfig(), EpisodeSpec(steps=90)) as ev:
         over_half = scores(ev, genomes, "paper", build_worlds(b.morphology, chosen, 1.0, "tail",
                                                               90, substeps_factor=2), "mean-std")
+    import signal
+
+    def mine(*_):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, mine)  # as `trex evolve` installs its own
     try:
         remote = RayEvaluation("tail", 1.0, brain_to_dict(BrainConfig()), 90, False, num_cpus=2,
                                aggregate="mean-std")
+        assert signal.getsignal(signal.SIGTERM) is mine  # ray.init did not take it over
         fitness, steps = remote(genomes)
         remote_over = remote(genomes, scenarios=[s.to_dict() for s in chosen])
         remote_half = remote(genomes, substeps_factor=2, scenarios=[s.to_dict() for s in chosen])
@@ -195,6 +202,7 @@ def test_ray_backend_matches_local(tmp_path):
                              physics={"physics_substeps": 16})
         remote_fine, _ = fine(genomes[:2])
     finally:
+        signal.signal(signal.SIGTERM, previous)
         ray.shutdown()
     np.testing.assert_array_equal(fitness, local.fitness)
     assert steps == local.physics_steps
