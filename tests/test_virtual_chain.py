@@ -286,21 +286,23 @@ def test_bus_watchdog_as_the_emanual_describes(bus_factory):
     a = ADDR
     for i in (1, 2):
         ph.write4ByteTxRx(port, i, a["profile_velocity"], 100)
-        ph.write1ByteTxRx(port, i, a["bus_watchdog"], 5)  # 100 ms
+        # 25 × 20 ms = 500 ms: a test or servo thread paused on a busy machine must not
+        # be what trips it
+        ph.write1ByteTxRx(port, i, a["bus_watchdog"], 25)
     # Torque off: the watchdog does not watch.
     t0 = chain.clock()
-    assert wait_until(lambda: chain.tick() - t0 > 0.3, 5)
-    assert ph.read1ByteTxRx(port, 1, a["bus_watchdog"])[0] == 5
+    assert wait_until(lambda: chain.tick() - t0 > 0.7, 5)
+    assert ph.read1ByteTxRx(port, 1, a["bus_watchdog"])[0] == 25
     ph.write1ByteTxRx(port, 1, a["torque_enable"], 1)
     ph.write1ByteTxRx(port, 2, a["torque_enable"], 1)
     # Packets to servo 2 alone keep servo 1's watchdog fed: every servo hears every packet.
-    end = time.monotonic() + 0.4
+    end = time.monotonic() + 1.2
     while time.monotonic() < end:
         ph.ping(port, 2)
-    assert ph.read1ByteTxRx(port, 1, a["bus_watchdog"])[0] == 5
+    assert ph.read1ByteTxRx(port, 1, a["bus_watchdog"])[0] == 25
     # Silence: it trips (−1), the servo holds with torque on, the profiles become 0 …
     t0 = chain.clock()
-    assert wait_until(lambda: chain.tick() - t0 > 0.3, 5)
+    assert wait_until(lambda: chain.tick() - t0 > 0.7, 5)
     s1 = chain.servos[0]
     assert s1.get("bus_watchdog") == 0xFF and s1.torque_on
     assert s1.get("profile_velocity") == 0 and s1.get("profile_acceleration") == 0
@@ -348,7 +350,7 @@ def test_moving_status_reports_profile_and_in_position(bus_factory):
     ph.write4ByteTxRx(port, 1, a["profile_acceleration"], 20)
     assert ph.read1ByteTxRx(port, 1, a["moving_status"])[0] >> 4 == 0b11  # trapezoidal
     ph.write1ByteTxRx(port, 1, a["torque_enable"], 1)
-    ph.write4ByteTxRx(port, 1, a["goal_position"], 2400)
+    ph.write4ByteTxRx(port, 1, a["goal_position"], 3000)  # 1.2 s: longer than a pause
     assert ph.read1ByteTxRx(port, 1, a["moving_status"])[0] & 0x01 == 0  # on its way
     assert wait_until(lambda: ph.read1ByteTxRx(port, 1, a["moving_status"])[0] & 0x01, 10)
 
