@@ -321,7 +321,8 @@ def test_ctrl_c_between_the_renames_waits_until_all_three_are_done(tmp_path):
     out = tmp_path / "run"
     folder = CtrlCFolder(out)
     folder.acquire()
-    # Python's own Ctrl-C handler, whatever an earlier test in this process installed
+    # Python's own Ctrl-C handler: a shell that starts pytest in the background starts it
+    # with SIGINT ignored (POSIX), and Python then installs none (CI failed so)
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
