@@ -131,73 +131,32 @@ def test_a_servo_that_stops_answering_is_named_in_final_torque(tmp_path):
     assert all(s.get("torque_enable") == 0 for s in chain.servos if s.dxl_id != 5)
 
 
-class HookedLoop(RealtimeLoop):
-    """The real-time loop that calls `before(n)` ahead of its n-th step (from 0).
+class CallingLoop(RealtimeLoop):
+    """The real-time loop that calls `call()` before its step number `at` (from 0): a
+    stall, a stop, a Ctrl-C, a link that dies.
 
     It counts the steps actually run, not the period index: on a busy machine an overrun
     skips periods, and a hook keyed to a period number could fire late or never."""
 
-    def before(self, n: int) -> None:
-        raise NotImplementedError
+    def __init__(self, at: int, call):
+        super().__init__()
+        self.at, self.call = at, call
 
     def run(self, step, duration_s=None, stop=None, stats=None):
         calls = 0
 
         def hooked(k, now):
             nonlocal calls
-            n, calls = calls, calls + 1
-            self.before(n)
+            if calls == self.at:
+                self.call()
+            calls += 1
             step(k, now)
 
         return super().run(hooked, duration_s=duration_s, stop=stop, stats=stats)
 
 
-class StallingLoop(HookedLoop):
-    """The real-time loop with the host frozen for `stall_s` before step `at`."""
-
-    def __init__(self, at: int, stall_s: float):
-        super().__init__()
-        self.at, self.stall_s = at, stall_s
-
-    def before(self, n: int) -> None:
-        if n == self.at:
-            time.sleep(self.stall_s)
-
-
-class StoppingLoop(HookedLoop):
-    """The real-time loop that sets `stop` before step `at` (a Ctrl-C mid-run)."""
-
-    def __init__(self, at: int, stop: threading.Event):
-        super().__init__()
-        self.at, self.stop_event = at, stop
-
-    def before(self, n: int) -> None:
-        if n == self.at:
-            self.stop_event.set()
-
-
-class CallingLoop(HookedLoop):
-    """The real-time loop that calls `call()` before step `at` (e.g. a link dies)."""
-
-    def __init__(self, at: int, call):
-        super().__init__()
-        self.at, self.call = at, call
-
-    def before(self, n: int) -> None:
-        if n == self.at:
-            self.call()
-
-
-class CtrlCLoop(HookedLoop):
-    """The real-time loop with Ctrl-C pressed before step `at`."""
-
-    def __init__(self, at: int):
-        super().__init__()
-        self.at = at
-
-    def before(self, n: int) -> None:
-        if n == self.at:
-            raise KeyboardInterrupt
+def press_ctrl_c() -> None:
+    raise KeyboardInterrupt
 
 
 def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
@@ -207,7 +166,7 @@ def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
     chain, cal = rig_chain(tmp_path)
     with VirtualBus(chain) as vbus:
         report = trex.deploy(vbus.path, TAIL, cal, duration_s=3,
-                             loop=StallingLoop(at=10, stall_s=0.35))
+                             loop=CallingLoop(at=10, call=lambda: time.sleep(0.35)))
     assert report.exit_code == 3, report.outcome
     assert "Bus Watchdog stopped servo(s) 1 (left_hip)" in report.outcome
     assert report.final_torque == "off"
@@ -220,7 +179,8 @@ def test_a_tripped_bus_watchdog_is_a_safe_stop_not_a_silent_freeze(tmp_path):
 def test_ctrl_c_in_the_library_is_interrupted_not_completed(tmp_path):
     chain, cal = rig_chain(tmp_path)
     with VirtualBus(chain) as vbus:
-        report = trex.deploy(vbus.path, TAIL, cal, duration_s=10, loop=CtrlCLoop(at=30))
+        report = trex.deploy(vbus.path, TAIL, cal, duration_s=10,
+                             loop=CallingLoop(at=30, call=press_ctrl_c))
     assert report.outcome == "interrupted" and report.ticks == 30
     assert report.final_torque == "off"
 
@@ -417,7 +377,7 @@ def test_a_stop_event_is_interrupted_and_a_stop_before_torque_energises_nothing(
         assert (TORQUE_ENABLE, 1) not in [(a, v) for _, a, v in chain.writes]
         stop = threading.Event()  # set from inside the loop at step 30: no timer races
         report = trex.deploy(vbus.path, TAIL, cal, duration_s=5, stop=stop,
-                             loop=StoppingLoop(at=30, stop=stop))
+                             loop=CallingLoop(at=30, call=stop.set))
     assert report.outcome == "interrupted" and 30 <= report.ticks < 300
     assert report.final_torque == "off"
 

@@ -44,6 +44,7 @@ OUTCOME_COMPLETED, OUTCOME_INTERRUPTED = "completed", "interrupted"
 EXIT_SAFE_STOP = 3
 MAX_DURATION_S = 86_400.0
 DEFAULT_POSE_STALE_S = 0.5  # a live body silent this long is a safe stop (docs/camera.md)
+MAX_POSE_STALE_S = 10.0
 MAX_SPEED_RAD_S = 20.0  # goal slew limit; an XL430 turns at most ≈ 6 rad/s
 # Each ends the loop at its next deadline (never mid-transaction): Ctrl-C too.
 STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
@@ -337,7 +338,7 @@ def deploy(port: str, genome: str | os.PathLike[str], calibration: str | os.Path
         raise ConfigError("pose_stale_s is a live body's stale limit: it needs body "
                           "camera:…, imu:… or twin:…")
     else:
-        check_range("pose_stale_s", pose_stale_s, 0, 10.0, " s")
+        check_range("pose_stale_s", pose_stale_s, 0, MAX_POSE_STALE_S, " s")
     if hold and dry_run:
         raise ConfigError("hold and dry_run together: a dry run never turns torque on, so "
                           "there is nothing to hold")

@@ -31,7 +31,7 @@ from hw.servo_physics import ServoParameters
 from hw.virtual.bus import VirtualBus
 from hw.virtual.chain import VirtualChain
 from sim.builder import BuiltModel
-from trex.deployment import DEFAULT_POSE_STALE_S, DeploySession, check_range
+from trex.deployment import DEFAULT_POSE_STALE_S, MAX_POSE_STALE_S, DeploySession, check_range
 from trex.genomes import read_genome
 from trex.models import calibration_for_model
 from trex.twin import TwinPlant, attach_twin
@@ -132,7 +132,8 @@ def deployed(built: BuiltModel, vec: np.ndarray, brain: BrainConfig, calib: Cali
              loop: RealtimeLoop | None = None,
              on_tick: Callable[[int], None] | None = None,
              servo: ServoParameters | None = None, camera: str | None = None,
-             localization: dict | None = None, pose_stale_s: float = 0.5
+             localization: dict | None = None,
+             pose_stale_s: float = DEFAULT_POSE_STALE_S
              ) -> tuple[np.ndarray, np.ndarray, float, LoopStats]:
     """The same genome through the deployment path on the twin: its joint trajectory,
     final torso position and eye distance, and the loop's figures; rows of ticks the loop
@@ -261,7 +262,7 @@ def parity(genome: str | os.PathLike[str], seconds: float = 10.0, max_speed: flo
                           f"{seconds}")
     check_range("max_speed", max_speed, 0, 20.0, " rad/s")
     if pose_stale_s is not None:
-        check_range("pose_stale_s", pose_stale_s, 0, 10.0, " s")
+        check_range("pose_stale_s", pose_stale_s, 0, MAX_POSE_STALE_S, " s")
     if clock not in CLOCKS:
         raise ConfigError(f"clock {clock!r}: choose wall or loop")
     if body not in ("twin", "camera"):
