@@ -18,8 +18,10 @@ or an individual's place in the population (tests/test_evaluator.py).
 from __future__ import annotations
 
 import dataclasses
+import signal
+import threading
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -118,7 +120,11 @@ class PopulationEvaluator:
         self.fitness_spec = FitnessSpec(built.morphology.fitness_weights, built.height_band_m)
         self.fall_height = FALL_FRACTION * built.height_band_m[0]
         self._lanes = [_Lane(self, i) for i in range(self.workers)]
-        self._pool = ThreadPoolExecutor(self.workers) if self.workers > 1 else None
+        self._pool = (ThreadPoolExecutor(self.workers, initializer=_leave_signals_to_main)
+                      if self.workers > 1 else None)
+        # Set when the caller is interrupted while lanes run: each lane ends at its next
+        # tick instead of finishing its episode (a generation's batch: minutes).
+        self._cancel = threading.Event()
         self.last_recording: Recording | None = None
 
     def close(self) -> None:
@@ -153,7 +159,15 @@ class PopulationEvaluator:
         else:
             futures = [self._pool.submit(lane.run, *job)
                        for lane, job in zip(self._lanes, jobs, strict=False)]
-            results = [f.result() for f in futures]
+            try:
+                results = [f.result() for f in futures]
+            except BaseException:
+                # A Ctrl-C or SIGTERM lands in this thread, waiting; the lanes go on
+                # unless told, and shutting the pool down would wait for them.
+                self._cancel.set()
+                wait(futures)
+                self._cancel.clear()
+                raise
         if self.episode.record:
             self.last_recording = Recording(*(np.concatenate(r, axis=1) for r in
                                               zip(*(res[1] for res in results), strict=True)))
@@ -241,6 +255,17 @@ def _merge(parts: list[EpisodeResult]) -> EpisodeResult:
     )
 
 
+def _leave_signals_to_main() -> None:
+    """A lane thread blocks Ctrl-C and SIGTERM, so the kernel delivers them to the main
+    thread: only there does Python run a handler, and only a signal delivered there wakes
+    it from waiting on the lanes."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
+class LaneCancelled(Exception):
+    """A lane stopped mid-episode because its caller was interrupted."""
+
+
 class _Lane:
     """One worker's share of the population, run through a whole episode."""
 
@@ -298,7 +323,10 @@ class _Lane:
         touched = np.zeros(P, dtype=bool)  # a fall by contact in the last tick
         rec = self._start_recording(P, state, sd) if spec.record else None
         physics_steps = 0
+        cancel = ev._cancel
         for t in range(spec.steps):
+            if cancel.is_set():
+                raise LaneCancelled
             body = layout.body_state(sd)
             geometry = eye_geometry(body)
             acc.add(geometry, body, active if early else None)

@@ -74,3 +74,53 @@ def test_early_stop_is_off_by_default_and_charges_the_lost_steps(genomes):
     # A fallen individual loses its posture and heading terms after the fall and pays the
     # penalty for every missing step, so its E can only be lower or equal.
     assert np.all(re.fitness[rf.fell] <= rf.fitness[rf.fell] + 1e-9)
+
+
+def test_an_interrupt_while_lanes_run_ends_every_lane_at_its_next_tick(genomes, monkeypatch):
+    """SIGTERM (which `trex evolve` turns into KeyboardInterrupt) arriving while the main
+    thread waits on two lanes: evaluate raises at once, each lane ends before its next
+    tick instead of finishing its episode, and the evaluator is usable again. Before,
+    the lanes ran on and the pool's shutdown waited minutes for a generation's batch."""
+    import signal
+    import threading
+
+    from sim import evaluator as module
+
+    b = built("tail")
+    ev = PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=400), workers=2)
+    lanes, step = ev._lanes, module._Lane._step
+    ticks = {0: 0, 1: 0}
+    after_cancel = {0: 0, 1: 0}
+    blocked = {}
+
+    def counted(lane, *args):
+        i = lanes.index(lane)
+        ticks[i] += 1
+        after_cancel[i] += ev._cancel.is_set()
+        if i == 1 and ticks[1] == 1:
+            blocked["mask"] = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+        if i == 1 and ticks[1] == 20:
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+            ev._cancel.wait(10.0)  # bounded: the main thread's handler sets it
+        return step(lane, *args)
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(module._Lane, "_step", counted)
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            ev.evaluate(genomes[:4])
+        assert ev._cancel.is_set() is False
+        assert {signal.SIGINT, signal.SIGTERM} <= blocked["mask"]
+        # Lane 1 waited for the word; lane 0 may have passed its check just before it.
+        assert after_cancel[1] == 0 and after_cancel[0] <= 1
+        assert ticks[1] == 20 and ticks[0] < 400
+        monkeypatch.setattr(module._Lane, "_step", step)
+        again = ev.evaluate(genomes[:4]).fitness
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        ev.close()
+    with PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=400), workers=1) as fresh:
+        np.testing.assert_array_equal(again, fresh.evaluate(genomes[:4]).fitness)

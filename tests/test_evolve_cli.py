@@ -110,18 +110,21 @@ def test_bad_numbers_exit_2_with_one_line(tmp_path, argv, needle):
     assert needle in r.stderr and r.stderr.count("\n") == 1
 
 
-def test_ctrl_c_leaves_a_checkpoint_and_exits_cleanly(tmp_path):
+@pytest.mark.parametrize("sig, workers", [(signal.SIGINT, "1"), (signal.SIGTERM, "2")])
+def test_ctrl_c_leaves_a_checkpoint_and_exits_cleanly(tmp_path, sig, workers):
+    """Ctrl-C, or SIGTERM while the main thread waits on two lanes (sim/evaluator.py
+    ends them at their next tick: tests/test_evaluator.py)."""
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "trex.cli", "evolve", "--population", "8", "--steps",
-         "300", "--generations", "1000", "--workers", "1", "--out", str(out)],
+         "300", "--generations", "1000", "--workers", workers, "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **CTRL_C_ABLE)
     try:
         # Wait for the first generation's checkpoint (or the process dying early).
         assert wait_until(lambda: (out / "checkpoint.npz").exists() or proc.poll() is not None,
                           120), "no checkpoint within 120 s"
         assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=120)
     finally:
         reap(proc)
