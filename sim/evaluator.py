@@ -157,9 +157,10 @@ class PopulationEvaluator:
         if self._pool is None or len(jobs) == 1:
             results = [self._lanes[0].run(*jobs[0])]
         else:
-            futures = [self._pool.submit(lane.run, *job)
-                       for lane, job in zip(self._lanes, jobs, strict=False)]
+            futures = []
             try:
+                for lane, job in zip(self._lanes, jobs, strict=False):
+                    futures.append(self._pool.submit(lane.run, *job))
                 results = [f.result() for f in futures]
             except BaseException:
                 # A Ctrl-C or SIGTERM lands in this thread, waiting; the lanes go on
