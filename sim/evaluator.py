@@ -21,7 +21,7 @@ import dataclasses
 import signal
 import threading
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_EXCEPTION, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -120,8 +120,7 @@ class PopulationEvaluator:
         self.fitness_spec = FitnessSpec(built.morphology.fitness_weights, built.height_band_m)
         self.fall_height = FALL_FRACTION * built.height_band_m[0]
         self._lanes = [_Lane(self, i) for i in range(self.workers)]
-        self._pool = (ThreadPoolExecutor(self.workers, initializer=_leave_signals_to_main)
-                      if self.workers > 1 else None)
+        self._pool = (_started_pool(self.workers) if self.workers > 1 else None)
         # Set when the caller is interrupted while lanes run: each lane ends at its next
         # tick instead of finishing its episode (a generation's batch: minutes).
         self._cancel = threading.Event()
@@ -161,18 +160,34 @@ class PopulationEvaluator:
             try:
                 for lane, job in zip(self._lanes, jobs, strict=False):
                     futures.append(self._pool.submit(lane.run, *job))
+                # The first lane to fail ends the batch, not the last to finish.
+                wait(futures, return_when=FIRST_EXCEPTION)
+                for f in futures:
+                    if f.done() and f.exception() is not None:
+                        f.result()
                 results = [f.result() for f in futures]
             except BaseException:
-                # A Ctrl-C or SIGTERM lands in this thread, waiting; the lanes go on
-                # unless told, and shutting the pool down would wait for them.
-                self._cancel.set()
-                wait(futures)
-                self._cancel.clear()
+                # A Ctrl-C or SIGTERM lands in this thread, waiting, or a lane failed; the
+                # other lanes go on unless told, and shutting the pool down would wait.
+                self._stop_lanes(futures)
                 raise
         if self.episode.record:
             self.last_recording = Recording(*(np.concatenate(r, axis=1) for r in
                                               zip(*(res[1] for res in results), strict=True)))
         return _merge([res[0] for res in results])
+
+    def _stop_lanes(self, futures: list[Future[tuple[EpisodeResult, Recording | None]]]
+                    ) -> None:
+        """Tell the running lanes to end at their next tick and wait for them (a tick at
+        most), so that no lane runs on past the call that started it."""
+        self._cancel.set()
+        while True:
+            try:
+                wait(futures)
+                break
+            except BaseException:  # a second signal: they are stopping already
+                continue
+        self._cancel.clear()
 
     def _rows(self, population: int, worlds: Sequence[World] | None) -> _Rows:
         """What each row of the batch runs in: the evaluator's own model, or the worlds."""
@@ -258,9 +273,22 @@ def _merge(parts: list[EpisodeResult]) -> EpisodeResult:
 
 def _leave_signals_to_main() -> None:
     """A lane thread blocks Ctrl-C and SIGTERM, so the kernel delivers them to the main
-    thread: only there does Python run a handler, and only a signal delivered there wakes
-    it from waiting on the lanes."""
+    thread. Python runs every handler there, but only a signal delivered to it wakes it
+    from waiting on the lanes; one delivered to a lane would be handled only once the
+    wait had ended by itself, after the batch."""
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
+def _started_pool(workers: int) -> ThreadPoolExecutor:
+    """A pool whose `workers` threads are all running (signals blocked) before the first
+    batch. A pool otherwise starts a thread inside `submit`, where a signal could land
+    after the job is queued but before its future is returned: that lane would miss the
+    cancel and run on."""
+    pool = ThreadPoolExecutor(workers, initializer=_leave_signals_to_main)
+    # Each job holds its thread until all have one, so the pool must start `workers`.
+    all_up = threading.Barrier(workers)
+    wait([pool.submit(all_up.wait, 10.0) for _ in range(workers)])
+    return pool
 
 
 class LaneCancelled(Exception):

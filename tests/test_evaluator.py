@@ -76,11 +76,14 @@ def test_early_stop_is_off_by_default_and_charges_the_lost_steps(genomes):
     assert np.all(re.fitness[rf.fell] <= rf.fitness[rf.fell] + 1e-9)
 
 
-def test_an_interrupt_while_lanes_run_ends_every_lane_at_its_next_tick(genomes, monkeypatch):
+@pytest.mark.parametrize("how", ["signal", "two signals", "a lane fails"])
+def test_an_interrupt_while_lanes_run_ends_every_lane_at_its_next_tick(genomes, monkeypatch,
+                                                                       how):
     """SIGTERM (which `trex evolve` turns into KeyboardInterrupt) arriving while the main
-    thread waits on two lanes: evaluate raises at once, each lane ends before its next
-    tick instead of finishing its episode, and the evaluator is usable again. Before,
-    the lanes ran on and the pool's shutdown waited minutes for a generation's batch."""
+    thread waits on two lanes, a second one while the lanes stop, or an error in one lane:
+    evaluate raises once both lanes have ended, each before its next tick instead of
+    finishing its episode, and the evaluator is usable again. Before, the lanes ran on
+    and the pool's shutdown waited minutes for a generation's batch."""
     import signal
     import threading
 
@@ -88,36 +91,60 @@ def test_an_interrupt_while_lanes_run_ends_every_lane_at_its_next_tick(genomes, 
 
     b = built("tail")
     ev = PopulationEvaluator(b, BrainConfig(), EpisodeSpec(steps=400), workers=2)
-    lanes, step = ev._lanes, module._Lane._step
+    lanes, step, run = ev._lanes, module._Lane._step, module._Lane.run
     ticks = {0: 0, 1: 0}
-    after_cancel = {0: 0, 1: 0}
+    ended = {0: threading.Event(), 1: threading.Event()}
+    raised: dict[int, type] = {}
     blocked = {}
+    handled = [threading.Event(), threading.Event()]
+    main = threading.main_thread().ident
 
     def counted(lane, *args):
         i = lanes.index(lane)
         ticks[i] += 1
-        after_cancel[i] += ev._cancel.is_set()
-        if i == 1 and ticks[1] == 1:
-            blocked["mask"] = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+        if ticks[i] == 1:
+            blocked[i] = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+        if i == 0 and ticks[0] == 5:  # lane 0 holds here until the word comes
+            assert ev._cancel.wait(10.0)
+            if how == "two signals":
+                signal.pthread_kill(main, signal.SIGTERM)
+                assert handled[1].wait(10.0)  # bounded: raised inside the lanes' wait
         if i == 1 and ticks[1] == 20:
-            signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
-            ev._cancel.wait(10.0)  # bounded: the main thread's handler sets it
+            if how == "a lane fails":
+                raise RuntimeError("lane 1 fails")
+            signal.pthread_kill(main, signal.SIGTERM)
+            assert ev._cancel.wait(10.0)  # bounded: the main thread's handler sets it
         return step(lane, *args)
 
+    def watched(lane, *args):
+        i = lanes.index(lane)
+        try:
+            return run(lane, *args)
+        except BaseException as e:
+            raised[i] = type(e)
+            raise
+        finally:
+            ended[i].set()
+
     def interrupt(signum, frame):
+        handled[handled[0].is_set()].set()  # the first call sets [0], a second [1]
         raise KeyboardInterrupt
 
     monkeypatch.setattr(module._Lane, "_step", counted)
+    monkeypatch.setattr(module._Lane, "run", watched)
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        with pytest.raises(KeyboardInterrupt):
+        with pytest.raises(RuntimeError if how == "a lane fails" else KeyboardInterrupt):
             ev.evaluate(genomes[:4])
+        # Both lanes had ended before evaluate raised, each at the tick it was told.
+        assert ended[0].is_set() and ended[1].is_set()
+        assert raised == {0: module.LaneCancelled,
+                          1: RuntimeError if how == "a lane fails" else module.LaneCancelled}
+        assert ticks == {0: 5, 1: 20}
+        assert handled[1].is_set() == (how == "two signals")
         assert ev._cancel.is_set() is False
-        assert {signal.SIGINT, signal.SIGTERM} <= blocked["mask"]
-        # Lane 1 waited for the word; lane 0 may have passed its check just before it.
-        assert after_cancel[1] == 0 and after_cancel[0] <= 1
-        assert ticks[1] == 20 and ticks[0] < 400
-        monkeypatch.setattr(module._Lane, "_step", step)
+        assert all({signal.SIGINT, signal.SIGTERM} <= m for m in blocked.values())
+        monkeypatch.undo()
         again = ev.evaluate(genomes[:4]).fitness
     finally:
         signal.signal(signal.SIGTERM, previous)
