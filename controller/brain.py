@@ -63,7 +63,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "knee_unfold_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
     "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10),
-    "yaw_deadband": (0, 1.0), "push_off": (0, 5)}
+    "yaw_deadband": (0, 1.0), "push_off": (0, 5), "eye_distance_filter_s": (0, 10)}
 POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m",
             "knee_lead_s", "pitch_rate_s")
 FLAGS = ("mirror_right_turns",)
@@ -165,6 +165,11 @@ class BrainConfig:
     # leg, so a straight walk's own heading wobble does not twist its planted feet. 0 = the
     # reflex acts on every bearing, as for every genome before it.
     yaw_deadband: float = 0.0
+    # Sight (docs/controller.md, "Filtered sight"): each eye's distance reading low-passed
+    # with this time constant (s) before the network, the mirror and the arrival reflex see
+    # it. A camera's range jitters from frame to frame; unfiltered, the network passes that
+    # jitter straight to its CPG parameters. 0 = the raw reading, as for every genome before.
+    eye_distance_filter_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -388,6 +393,22 @@ class Controller:
         self._last_pitch = np.full(self.population, np.nan)
         self._last_pitch_tick = np.zeros(self.population, dtype=np.int64)
         self._pitch_rate = np.zeros(self.population)
+        # The sight filter's state, each eye's filtered distance (NaN: no reading yet).
+        self._sight: np.ndarray | None = None
+
+    def _filtered_sight(self, geometry: EyeGeometry) -> EyeGeometry:
+        """The eyes' distances low-passed over eye_distance_filter_s. An eye's first finite
+        reading starts its filter, so the episode begins without a lag from zero; a lost
+        reading (NaN, inf) passes through as it is and leaves the filter where it was."""
+        d = np.asarray(geometry.distance, dtype=float)
+        if self._sight is None:
+            self._sight = np.full(d.shape, np.nan)
+        seen = np.isfinite(d)
+        started = np.isfinite(self._sight)
+        alpha = -math.expm1(-self.config.dt / self.config.eye_distance_filter_s)
+        self._sight = np.where(seen, np.where(started, self._sight + alpha * (d - self._sight),
+                                              d), self._sight)
+        return EyeGeometry(np.where(seen, self._sight, d), geometry.angle)
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -577,6 +598,8 @@ class Controller:
             joint_positions, (self.population, -1))
         if geometry is None:
             geometry = eye_geometry(body)
+        if self.config.eye_distance_filter_s:
+            geometry = self._filtered_sight(geometry)
         body_geometry = geometry  # arrival is judged by the nearer eye: side-free
         hips = q[:, self._hips]
         if self.config.mirror_right_turns:
