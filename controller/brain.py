@@ -165,10 +165,11 @@ class BrainConfig:
     # leg, so a straight walk's own heading wobble does not twist its planted feet. 0 = the
     # reflex acts on every bearing, as for every genome before it.
     yaw_deadband: float = 0.0
-    # Sight (docs/controller.md, "Filtered sight"): each eye's distance reading low-passed
-    # with this time constant (s) before the network, the mirror and the arrival reflex see
-    # it. A camera's range jitters from frame to frame; unfiltered, the network passes that
-    # jitter straight to its CPG parameters. 0 = the raw reading, as for every genome before.
+    # Sight (docs/controller.md, "A stronger yaw, and filtered sight"): each eye's distance
+    # reading low-passed with this time constant (s) before the network, the mirror and the
+    # arrival reflex see it. A camera's range jitters from frame to frame; unfiltered, the
+    # network passes that jitter straight to its CPG parameters. 0 = the raw reading, as
+    # for every genome before it.
     eye_distance_filter_s: float = 0.0
 
     def __post_init__(self) -> None:
@@ -330,6 +331,8 @@ class Controller:
         self._per_row_fatigue = "fatigue" in config.outputs
         self._per_row_gain = "output_gain" in config.outputs
         self._targets_of_t = self._target_map(roles).T.copy()
+        sight = config.eye_distance_filter_s
+        self._sight_alpha = -math.expm1(-config.dt / sight) if sight else 1.0
         # Neuron-major features: y (4 rows), then the parameters (8) and a constant 1.
         self._features = np.zeros((4 + len(_COLUMNS) + 1, self.width))
         self._feedback = np.zeros((self.width, 4))
@@ -393,22 +396,20 @@ class Controller:
         self._last_pitch = np.full(self.population, np.nan)
         self._last_pitch_tick = np.zeros(self.population, dtype=np.int64)
         self._pitch_rate = np.zeros(self.population)
-        # The sight filter's state, each eye's filtered distance (NaN: no reading yet).
-        self._sight: np.ndarray | None = None
+        # The sight filter's state, (P, 2): each eye's filtered distance (NaN: no reading yet).
+        self._sight = np.full((self.population, 2), np.nan)
 
     def _filtered_sight(self, geometry: EyeGeometry) -> EyeGeometry:
         """The eyes' distances low-passed over eye_distance_filter_s. An eye's first finite
         reading starts its filter, so the episode begins without a lag from zero; a lost
         reading (NaN, inf) passes through as it is and leaves the filter where it was."""
-        d = np.asarray(geometry.distance, dtype=float)
-        if self._sight is None:
-            self._sight = np.full(d.shape, np.nan)
+        d = np.reshape(geometry.distance, (self.population, 2))
+        s = self._sight
+        step = np.where(np.isfinite(s), s + self._sight_alpha * (d - s), d)
         seen = np.isfinite(d)
-        started = np.isfinite(self._sight)
-        alpha = -math.expm1(-self.config.dt / self.config.eye_distance_filter_s)
-        self._sight = np.where(seen, np.where(started, self._sight + alpha * (d - self._sight),
-                                              d), self._sight)
-        return EyeGeometry(np.where(seen, self._sight, d), geometry.angle)
+        self._sight = np.where(seen, step, s)
+        return EyeGeometry(np.where(seen, self._sight, d).reshape(np.shape(geometry.distance)),
+                           geometry.angle)
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""

@@ -120,7 +120,7 @@ class PopulationEvaluator:
         self.fitness_spec = FitnessSpec(built.morphology.fitness_weights, built.height_band_m)
         self.fall_height = FALL_FRACTION * built.height_band_m[0]
         self._lanes = [_Lane(self, i) for i in range(self.workers)]
-        self._pool = (_started_pool(self.workers) if self.workers > 1 else None)
+        self._pool = _started_pool(self.workers) if self.workers > 1 else None
         # Set when the caller is interrupted while lanes run: each lane ends at its next
         # tick instead of finishing its episode (a generation's batch: minutes).
         self._cancel = threading.Event()
@@ -161,10 +161,9 @@ class PopulationEvaluator:
                 for lane, job in zip(self._lanes, jobs, strict=False):
                     futures.append(self._pool.submit(lane.run, *job))
                 # The first lane to fail ends the batch, not the last to finish.
-                wait(futures, return_when=FIRST_EXCEPTION)
-                for f in futures:
-                    if f.done() and f.exception() is not None:
-                        f.result()
+                done, _ = wait(futures, return_when=FIRST_EXCEPTION)
+                for f in done:
+                    f.result()  # a failed lane raises here, while the others still run
                 results = [f.result() for f in futures]
             except BaseException:
                 # A Ctrl-C or SIGTERM lands in this thread, waiting, or a lane failed; the

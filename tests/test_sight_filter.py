@@ -1,5 +1,6 @@
-"""The sight filter (`brain.eye_distance_filter_s`, docs/controller.md, "Filtered sight"):
-each eye's distance reading low-passed before the network and the reflexes see it."""
+"""The sight filter (`brain.eye_distance_filter_s`; docs/controller.md, "A stronger yaw, and
+filtered sight"): each eye's distance reading low-passed before the network and the
+reflexes see it."""
 
 from __future__ import annotations
 
