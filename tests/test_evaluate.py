@@ -12,6 +12,10 @@ from controller.errors import FileFormatError
 from trex.cli import main
 from trex.scenarios import Scenario, apply, draw, read_scenarios
 
+# A hip-swing-skew tail genome (results/tail/best.npz until 2026-12-23): it runs on the
+# exported plain tail body, which a hip-yaw genome does not.
+STEERING_TAIL = "results/steering/tail/mirrored.npz"
+
 
 def test_the_sets_are_deterministic_and_inside_their_ranges():
     a, b = draw("robust", 20, 7), draw("robust", 20, 7)
@@ -130,7 +134,7 @@ def test_a_right_turn_is_the_mirror_image_of_the_left_turn_in_the_physics():
     from trex.evaluating import episodes_on
     from trex.genomes import read_genome
 
-    g = read_genome("results/tail/best.npz")
+    g = read_genome(STEERING_TAIL)
     built = build_spec(morphology(g.model), scale=g.scale, name=g.model)
     brain = dataclasses.replace(g.brain, mirror_right_turns=True)
     turns = [Scenario(bearing_deg=b, distance_m=15, seed=0) for b in (20, -20)]
@@ -169,7 +173,7 @@ def test_evaluate_on_a_model_file_applies_each_scenario_to_the_file(tmp_path, ca
     capsys.readouterr()
     runs = []
     for extra in ([], ["--model-file", str(xml)]):
-        assert main(["evaluate", "results/tail/best.npz", "--scenarios", str(scen),
+        assert main(["evaluate", STEERING_TAIL, "--scenarios", str(scen),
                      "--steps", "90", "--json", *extra]) == 0
         runs.append(json.loads(capsys.readouterr().out))
     built_in, on_file = runs
@@ -242,7 +246,7 @@ def test_a_file_scenario_scales_the_files_own_masses_by_part(tmp_path):
 
 
 def test_evaluate_refuses_a_bad_model_file_in_one_line(tmp_path, capsys):
-    assert main(["evaluate", "results/tail/best.npz", "--model-file",
+    assert main(["evaluate", STEERING_TAIL, "--model-file",
                  str(tmp_path / "none.xml")]) == 2
     err = capsys.readouterr().err
     assert "no such MJCF file" in err and err.count("\n") == 1
@@ -265,9 +269,9 @@ def test_a_model_file_whose_actuators_or_start_moved_is_refused(tmp_path, capsys
     assert key is not None
     moved.write_text(text.replace(key.group(0), f'<key name="stand" qpos="{key[1]} 2 '))
     capsys.readouterr()
-    assert main(["evaluate", "results/tail/best.npz", "--model-file", str(extra)]) == 2
+    assert main(["evaluate", STEERING_TAIL, "--model-file", str(extra)]) == 2
     err = capsys.readouterr().err
     assert "the controller drives exactly left_hip" in err and err.count("\n") == 1
-    assert main(["evaluate", "results/tail/best.npz", "--model-file", str(moved)]) == 2
+    assert main(["evaluate", STEERING_TAIL, "--model-file", str(moved)]) == 2
     err = capsys.readouterr().err
     assert "keep the start at 0 0" in err and err.count("\n") == 1

@@ -12,7 +12,7 @@ import trex
 from controller import genome as genome_io
 from trex.cli import main
 
-TAIL = "results/tail/best.npz"
+TAIL = "results/steering/tail/mirrored.npz"
 
 
 def test_it_shows_the_model_episode_and_the_brain_a_genome_sets(capsys):

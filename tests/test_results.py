@@ -38,17 +38,18 @@ FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}", f"knee-lead/{m}", f"fine
 # folder -> figure -> (low, high); None: unbounded on that side. Issue 14's figure where the
 # committed gait meets it; "not yet": what it measured when committed, a little slack.
 FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
-    "tail": {  # the robust, steering tail gait
+    "tail": {  # the robust, steering tail gait with filtered sight (results/filtered-sight)
         "tail_share": (None, 0.25),  # the tail-support rule: it may rest on its tail …
         "tail_push_n_s": (None, 0.0),  # … but never be pushed along by it
         "head_neck_torso_share": (None, 0.0),
         "min_eye_distance_m": (None, 1.5),
         "final_eye_distance_m": (None, 1.5),  # arrives and stays
         "abs_final_pitch_deg": (None, 20.0),
-        "slip_per_distance": (None, 0.44),  # not yet: ≤ 0.10
-        "peak_ground_force_bw": (None, 3.95),  # not yet: ≤ 2.5
-        "speed_until_arrival_m_s": (0.41, None),  # not yet: ≥ 0.8
-        "feet_off_fraction": (None, 0.19),  # not yet a walk: on neither foot 18 % of the time
+        "peak_ground_force_bw": (None, 2.5),
+        "duty_factor_walking": (0.55, None),
+        "slip_per_distance": (None, 0.15),  # not yet: ≤ 0.10 (0.139)
+        "speed_until_arrival_m_s": (0.55, None),  # not yet: ≥ 0.8 (0.564)
+        "feet_off_fraction": (None, 0.005),  # not yet: 0 (on neither foot 0.1 % of the time)
     },
     "biped": {  # the robust biped evolved with the balance reflex (results/balance-robust)
         "feet_share": (0.99, None),
@@ -227,7 +228,8 @@ def test_the_single_scenario_genome_sits_beside_the_robust_one(model):
     paper = (RESULTS / model / "paper.npz").read_bytes()
     assert paper == (RESULTS / "paper" / model / "best.npz").read_bytes()
     assert (RESULTS / model / "best.npz").read_bytes() != paper
-    assert trex.read_genome(RESULTS / model / "best.npz").brain.steer_gain != 0
+    brain = trex.read_genome(RESULTS / model / "best.npz").brain
+    assert brain.steer_gain or brain.yaw_gain  # it steers: the swing skew or the hip yaw
 
 
 def test_never_falls_and_the_outcome_belongs_to_the_gait(committed, episodes):

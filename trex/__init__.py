@@ -3,7 +3,7 @@
     import trex
     r = trex.replay("results/tail/best.npz", steps=600)   # r.to_dict(): replay --json
     with trex.emulate(model="tail") as chain:              # virtual servos + calibration
-        d = trex.deploy(port=chain.port, genome="results/tail/best.npz",
+        d = trex.deploy(port=chain.port, genome="results/tail/paper.npz",
                         calibration=chain.calibration_path, duration_s=2.0)
 
 `trex` is the composition root: the one package that imports `controller`, `sim`, `hw`
