@@ -1,7 +1,8 @@
 """The committed results still hold with the current code, and hold to their figures.
 
 Each committed genome is replayed for its 50 s episode on the paper scenario: the robust
-gaits (results/<model>/best.npz, evolved over scenarios with the steering reflex, issue 15),
+gaits (results/<model>/best.npz, evolved over scenarios, steering with the swing skew or the
+hip yaw, issue 15),
 the single-scenario ones (results/paper/<model>/best.npz, issue 14's run folders; the same
 file is results/<model>/paper.npz), and the single-scenario gaits evolved with the knee
 lead (results/knee-lead/<model>/, docs/controller.md "Knee timing"). E is its committed
