@@ -8,6 +8,7 @@ Prints the median of several repeats of many ticks each, in µs per tick.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -23,14 +24,17 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from controller.brain import BrainConfig, Controller
 from controller.genome import N_GENES
 from controller.interfaces import BodyState, JointLimits
+from trex.genomes import read_genome
 
 JOINTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle")
 
 
-# The committed tail gait's brain: steering, arrival and mirrored-turn reflexes on.
+# The steering tail gait's brain (results/steering/tail/mirrored.npz, the committed tail
+# until 2026-12-23): swing-skew steering, arrival and mirrored-turn reflexes on.
 REFLEXES = BrainConfig(steer_gain=-4.0, steer_max=1.3, stop_radius_m=1.0,
                        mirror_right_turns=True)
 KNEE_LEAD = BrainConfig(knee_lead=1.0)  # the knee lead alone
+COMMITTED_TAIL = "results/tail/best.npz"  # its brain as committed: read, not copied here
 
 
 def tick_us(population: int, ticks: int = 4000, repeats: int = 7,
@@ -63,13 +67,26 @@ def main() -> None:
               "reflexes_tick_us_single": tick_us(1, brain=REFLEXES),
               "knee_lead_tick_us_population_200": tick_us(200, brain=KNEE_LEAD),
               "knee_lead_tick_us_single": tick_us(1, brain=KNEE_LEAD)}
+    # The committed tail's brain (knee lead, hip yaw, arrival, mirror, sight filter), and
+    # the same without the sight filter: what filtering the eyes costs in the tick.
+    tail = read_genome(COMMITTED_TAIL).brain
+    unfiltered = dataclasses.replace(tail, eye_distance_filter_s=0.0)
+    result.update({"committed_tail_tick_us_population_200": tick_us(200, brain=tail),
+                   "committed_tail_tick_us_single": tick_us(1, brain=tail),
+                   "unfiltered_tail_tick_us_population_200": tick_us(200, brain=unfiltered),
+                   "unfiltered_tail_tick_us_single": tick_us(1, brain=unfiltered)})
     print(f"one tick, population 200: {result['tick_us_population_200']:.1f} µs (target ≤ 100)")
     print(f"one tick, single:         {result['tick_us_single']:.1f} µs (target ≤ 30)")
-    print(f"with the committed tail's reflexes (steering, arrival, mirror; about half the "
+    print(f"with the steering tail's reflexes (steering, arrival, mirror; about half the "
           f"rows mirrored): {result['reflexes_tick_us_population_200']:.1f} µs for 200, "
           f"{result['reflexes_tick_us_single']:.1f} µs for one")
     print(f"with the knee lead: {result['knee_lead_tick_us_population_200']:.1f} "
           f"µs for 200, {result['knee_lead_tick_us_single']:.1f} µs for one")
+    print(f"with the committed tail's brain ({COMMITTED_TAIL}): "
+          f"{result['committed_tail_tick_us_population_200']:.1f} µs for 200, "
+          f"{result['committed_tail_tick_us_single']:.1f} µs for one; without its sight "
+          f"filter {result['unfiltered_tail_tick_us_population_200']:.1f} / "
+          f"{result['unfiltered_tail_tick_us_single']:.1f} µs")
     print(json.dumps(result))
 
 

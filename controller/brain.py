@@ -408,7 +408,7 @@ class Controller:
         step = np.where(np.isfinite(s), s + self._sight_alpha * (d - s), d)
         seen = np.isfinite(d)
         self._sight = np.where(seen, step, s)
-        return EyeGeometry(np.where(seen, self._sight, d).reshape(np.shape(geometry.distance)),
+        return EyeGeometry(np.where(seen, step, d).reshape(np.shape(geometry.distance)),
                            geometry.angle)
 
     def parameter(self, name: str) -> np.ndarray:
