@@ -182,8 +182,10 @@ class PopulationEvaluator:
         self._cancel.set()
         while True:
             try:
-                wait(futures)
-                break
+                # Polled, not one blocking wait: a second signal's handler then runs within
+                # a poll, where a blocked wait could leave it pending until the lanes end.
+                if not wait(futures, timeout=0.05).not_done:
+                    break
             except BaseException:  # a second signal: they are stopping already
                 continue
         self._cancel.clear()
