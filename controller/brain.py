@@ -58,7 +58,9 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "t_r": (0, 1e3), "t_a": (0, 1e3), "a": (0, 100), "c": (0, 100),
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
-    "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "steer_gain": (-10, 10),
+    "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "stop_hold_m": (0, 100),
+    "stand_pitch_gain": (-10, 10),
+    "steer_gain": (-10, 10),
     "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10),
     "knee_unfold_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
@@ -68,6 +70,9 @@ POSITIVE = ("t_r", "t_a", "temperature", "dt", "distance_scale_m", "stop_ramp_m"
             "knee_lead_s", "pitch_rate_s")
 FLAGS = ("mirror_right_turns",)
 RANGE_LIMIT = 100.0  # |low|, |high| of any CPG parameter's range (ranges are closed too)
+# The oscillator's state at an episode's start: rest plus this on x, the left extensor and
+# right flexor first, so the legs start in anti-phase.
+START_KICK = np.array([0.1, 0.0, 0.0, 0.1])
 
 
 def _finite(v: float) -> bool:
@@ -108,6 +113,19 @@ class BrainConfig:
     # paper's brain, and every genome evolved before it.
     stop_radius_m: float = 0.0
     stop_ramp_m: float = 1.0
+    # … held (docs/controller.md, "Stopping"): once the nearer eye has reached the stop
+    # radius (gate 0), the legs stay stopped until that eye is more than stop_hold_m
+    # beyond the ramp's outer edge. A body standing at the radius sways across it; without
+    # the hold each sway restarts its legs, and a walk that restarts with the goal beside
+    # or behind it walks away (measured). 0 = off: it walks on as soon as it is outside the
+    # radius again, as for every genome before it.
+    stop_hold_m: float = 0.0
+    # Standing balance (docs/controller.md, "Stopping"): as the arrival reflex stills the
+    # legs, both ankles + stand_pitch_gain · (1 − gate) · pitch (rad, nose-down positive,
+    # the sensed torso pitch), not taken back by the hips: the whole body leans about its
+    # feet, an ankle strategy for a body that stands on a pose its walk never held still.
+    # 0 = off: it stands on the stance pose alone, as for every genome before it.
+    stand_pitch_gain: float = 0.0
     # The steering reflex (docs/controller.md, "Steering"): the right hip's swing about its
     # centre × (1 + s), the left's × (1 − s), the ankles compensating, with
     # s = clip(steer_gain · θ̄, ±steer_max), θ̄ the circular mean of the eyes' bearings of
@@ -199,6 +217,10 @@ class BrainConfig:
             # it shapes the lead's fold; alone it would be a setting that silently does nothing
             raise ConfigError(f"brain.knee_unfold_s = {self.knee_unfold_s} needs the knee "
                               "lead: set brain.knee_lead above 0, or knee_unfold_s to 0")
+        if (self.stop_hold_m or self.stand_pitch_gain) and not self.stop_radius_m:
+            name = "stop_hold_m" if self.stop_hold_m else "stand_pitch_gain"
+            raise ConfigError(f"brain.{name} = {getattr(self, name)} acts on the arrival "
+                              f"reflex: set brain.stop_radius_m, or {name} to 0")
         if self.yaw_deadband and not self.yaw_gain:
             raise ConfigError(f"brain.yaw_deadband = {self.yaw_deadband} shapes the hip yaw "
                               "reflex: set brain.yaw_gain, or yaw_deadband to 0")
@@ -373,7 +395,7 @@ class Controller:
         pose = np.broadcast_to(np.asarray(start_pose, dtype=float), (self.population, 6))
         pose = np.where(np.isfinite(pose), pose, self.stance)
         self.start_pose = np.clip(pose, self.lower, self.upper)
-        self.cpg.reset(np.array([0.1, 0.0, 0.0, 0.1]))
+        self.cpg.reset(START_KICK)
         # Both kept: time is the running sum the committed genomes were evolved with
         # (ticks · dt differs in the last bits, and replays must be bit-exact).
         self.time = 0.0
@@ -396,6 +418,7 @@ class Controller:
         self._last_pitch = np.full(self.population, np.nan)
         self._last_pitch_tick = np.zeros(self.population, dtype=np.int64)
         self._pitch_rate = np.zeros(self.population)
+        self._arrived = np.zeros(self.population, dtype=bool)  # held stopped, stop_hold_m
         # The sight filter's state, (P, 2): each eye's filtered distance (NaN: no reading yet).
         self._sight = np.full((self.population, 2), np.nan)
 
@@ -431,8 +454,18 @@ class Controller:
         k = self.config.distance_scale_m / DISTANCE_NORM_M
         ground = np.reshape(ground_distances(geometry, body), (self.population, 2))
         d = np.fmin.reduce(ground, axis=1)  # one eye lost: the other still stops the legs
-        gate = (d - self.config.stop_radius_m * k) / (self.config.stop_ramp_m * k)
-        return np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)  # both lost: walk on
+        c = self.config
+        gate = (d - c.stop_radius_m * k) / (c.stop_ramp_m * k)
+        gate = np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)  # both lost: walk on
+        if not c.stop_hold_m:
+            return gate
+        # NaN (both eyes lost) compares False: the hold stays as it was
+        released = d > (c.stop_radius_m + c.stop_ramp_m + c.stop_hold_m) * k
+        walks_again = self._arrived & released
+        if walks_again.any():
+            self.cpg.restart(walks_again, START_KICK)
+        self._arrived = (self._arrived | (gate == 0.0)) & ~released
+        return np.where(self._arrived, 0.0, gate)
 
     def steering_bearing(self, geometry: EyeGeometry) -> np.ndarray:
         """(P,): the eyes' mean bearing of the destination, rad, positive to the left."""
@@ -588,6 +621,15 @@ class Controller:
         targets[:, self._steer_ankles] -= change[:, None]
         return targets
 
+    def _stand(self, targets: np.ndarray, body: BodyState, gate: np.ndarray) -> np.ndarray:
+        """Both ankles + stand_pitch_gain · (1 − gate) · pitch; a missing reading adds
+        nothing."""
+        pitch = np.reshape(np.asarray(body.pitch, dtype=float), (self.population,))
+        lean = self.config.stand_pitch_gain * (1.0 - gate) * np.where(
+            np.isfinite(pitch), pitch, 0.0)
+        targets[:, self._steer_ankles] += lean[:, None]
+        return targets
+
     def tick(self, body: BodyState, joint_positions: np.ndarray,
              geometry: EyeGeometry | None = None) -> np.ndarray:
         """One 1/60 s control tick: body state and joint angles in, joint targets out.
@@ -613,7 +655,8 @@ class Controller:
         p = pt.T
         self.parameters = p[:P, : len(_COLUMNS)]
         if self.config.stop_radius_m:
-            pt[:4, :P] *= self._arrival_gate(body, body_geometry)
+            gate = self._arrival_gate(body, body_geometry)
+            pt[:4, :P] *= gate
         fb: float | np.ndarray = 0.0
         if self.config.feedback_gain:
             # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.
@@ -643,6 +686,8 @@ class Controller:
                 yaw = np.where(self.mirrored[:, None], -yaw[:, ::-1], yaw)
         if self.config.pitch_gain or self.config.pitch_rate_gain:
             targets = self._balance(targets, body)
+        if self.config.stand_pitch_gain:
+            targets = self._stand(targets, body, gate)
         self.time += self.config.dt
         self.ticks += 1
         if self.time < self.config.ramp_s:

@@ -111,6 +111,14 @@ class MatsuokaCpg:
             kick[0] = 0.1
         self._buf[: self.n] = np.asarray(kick, dtype=float)[:, None]
 
+    def restart(self, rows: np.ndarray, kick: np.ndarray) -> None:
+        """The rows of `rows` (a (P,) mask) back to rest plus `kick`, the others untouched:
+        a network stilled for long has decayed to a symmetric state it cannot oscillate
+        out of."""
+        i = np.flatnonzero(rows)
+        self._buf[:, i] = 0.0
+        self._buf[: self.n, i] = np.asarray(kick, dtype=float)[:, None]
+
     def output(self) -> np.ndarray:
         """y = max(0, x), shape (P, N)."""
         return np.maximum(self._buf[: self.n], 0.0).T

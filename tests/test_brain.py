@@ -238,6 +238,50 @@ def test_the_arrival_reflex_stills_the_legs_at_the_goal_and_nowhere_else():
         BrainConfig(stop_ramp_m=0.0)
 
 
+
+def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
+    g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
+    cfg = dict(stop_radius_m=1.0, stop_ramp_m=1.0)
+    free, held = _controller(g, BrainConfig(**cfg)), _controller(
+        g, BrainConfig(**cfg, stop_hold_m=2.0))
+
+    def at(ground_m: float):  # both eyes this far (ground distance) before the goal
+        x = 15.0 - ground_m
+        return body_state([[x, 0.3, 4], [x, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+
+    def swing(c, body, ticks=240):
+        return np.ptp(np.array([c.tick(body, STANCE) for _ in range(ticks)])[-60:],
+                      axis=0).max()
+
+    far = at(14.0)
+    for _ in range(120):  # before the goal is reached: the same brain, bit for bit
+        np.testing.assert_array_equal(held.tick(far, STANCE), free.tick(far, STANCE))
+    assert swing(held, at(0.8)) < 1e-3 and swing(free, at(0.8)) < 1e-3  # both stop
+    # swayed back into the ramp (1.5 m): the free stop walks again, the held one not
+    assert swing(held, at(1.5)) < 1e-3 < swing(free, at(1.5))
+    assert swing(held, at(3.5)) < 1e-3  # still within 2 m of the ramp's outer edge
+    assert swing(held, at(4.5)) > 1e-3  # pushed well away: it walks again
+    with pytest.raises(ConfigError, match="stop_radius_m"):
+        BrainConfig(stop_hold_m=2.0)
+
+
+def test_standing_balance_leans_the_ankles_only_as_the_legs_stop():
+    g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
+    cfg = dict(stop_radius_m=1.0, stop_ramp_m=1.0)
+    plain, lean = _controller(g, BrainConfig(**cfg)), _controller(
+        g, BrainConfig(**cfg, stand_pitch_gain=-0.5))
+    pitch = 0.1  # nose down, rad
+    far = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]], pitch=pitch)
+    for _ in range(120):  # walking: the same brain, bit for bit
+        np.testing.assert_array_equal(lean.tick(far, STANCE), plain.tick(far, STANCE))
+    at = body_state([[14.2, 0.3, 4], [14.2, -0.3, 4]], [[1, 0, 0], [1, 0, 0]], pitch=pitch)
+    for _ in range(240):
+        a, b = lean.tick(at, STANCE)[0], plain.tick(at, STANCE)[0]
+    np.testing.assert_allclose(a[[2, 5]] - b[[2, 5]], -0.5 * pitch, atol=1e-12)  # ankles
+    np.testing.assert_array_equal(a[[0, 1, 3, 4]], b[[0, 1, 3, 4]])  # hips and knees
+    with pytest.raises(ConfigError, match="stop_radius_m"):
+        BrainConfig(stand_pitch_gain=-0.5)
+
 @pytest.mark.parametrize("outputs", [("u_left", "u_right", "rate_scale", "hip_offset"),
                                      ("u_left", "u_right", "hip_offset", "output_gain")])
 def test_the_steering_reflex_skews_each_hips_swing_by_the_goals_bearing(outputs):
