@@ -1,7 +1,7 @@
 """Pick a robust run's committed genome on validation scenarios, never on the held-out ones.
 
     python bench/pick_validated.py RUN_FOLDER OUT.npz [--top 6] [--episodes 50]
-        [--scenarios robust] [--seed 2000003]
+        [--scenarios robust] [--seed 2000003] [--brain FIELD=VALUE ...]
 
 Over scenarios, `best.npz` is the best of the last generation on its K draws: with K = 4
 that choice is noisy (a lucky draw wins). This replays `best.npz` and the final
@@ -11,7 +11,9 @@ evolution draw) and writes the one with the most successes (ties: the higher sco
 OUT.npz with the run's metadata. Only a candidate whose gait is physically honest on the
 paper scenario may be picked (issue 14): the head, neck and torso never touch the ground,
 and the tail is never what pushes the body along (net forward tail impulse ≤ 0). Prints
-every candidate's validation figures.
+every candidate's validation figures. `--brain` sets brain fields (TOML values) on every
+candidate and on the written genome, e.g. `--brain stop_hold_m=2`: a reflex added after the
+run is judged with the run's genomes on the same scenarios.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import replace
 
 import numpy as np
+import tomllib
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
@@ -42,8 +46,14 @@ def main() -> None:
     ap.add_argument("--scenarios", default="robust")
     ap.add_argument("--seed", type=int, default=2_000_003)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--brain", action="append", default=[], metavar="FIELD=VALUE")
     args = ap.parse_args()
     best = read_genome(os.path.join(args.run, "best.npz"))
+    changes = {}
+    for item in args.brain:
+        name, _, value = item.partition("=")
+        changes[name] = tomllib.loads(f"v = {value}")["v"]
+    brain = replace(best.brain, **changes)
     cp = np.load(os.path.join(args.run, "checkpoint.npz"), allow_pickle=False)
     pop, fit = cp["opt_population"], cp["opt_fitness"]
     order = np.argsort(-np.nan_to_num(fit, nan=-np.inf))
@@ -55,10 +65,10 @@ def main() -> None:
     chosen = scenarios(args.scenarios, args.episodes, args.seed, "evaluate")
     rows = []
     for i, vector in enumerate(candidates):
-        _, episode_rows = episodes_on(built, vector, best.brain, best.steps, chosen,
+        _, episode_rows = episodes_on(built, vector, brain, best.steps, chosen,
                                       args.workers)
         s = summarise(f"candidate {i}", best.model, args.scenarios, args.seed, episode_rows)
-        paper, _ = replay(built, vector, best.brain, best.steps)
+        paper, _ = replay(built, vector, brain, best.steps)
         c = paper.contacts
         tail_push = float(c.forward_impulse_n_s[0, TAIL])
         honest = tail_push <= 0.0 and float(c.vertical_impulse_n_s[0, BODY]) == 0.0
@@ -75,8 +85,13 @@ def main() -> None:
             f"{args.episodes} {args.scenarios} scenarios, validation seed {args.seed}, among "
             f"those neither tail nor body pushes on the paper scenario "
             f"(bench/pick_validated.py)")
+    if changes:
+        note += f", with brain {changes}"
+    extra = {**meta.extra, "picked": note}
+    if changes:
+        extra["brain"] = {**extra.get("brain", {}), **changes}
     meta = genome_io.GenomeMeta(meta.model, list(meta.joint_names), fitness=pick["score"],
-                                seed=meta.seed, extra={**meta.extra, "picked": note})
+                                seed=meta.seed, extra=extra)
     genome_io.save(args.out, candidates[pick["candidate"]], meta)
     print("picked", json.dumps(pick))
 
