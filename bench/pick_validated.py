@@ -22,18 +22,18 @@ import argparse
 import json
 import os
 import sys
-from dataclasses import replace
 
 import numpy as np
-import tomllib
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from controller import genome as genome_io
+from controller.brain import brain_from_dict
+from controller.toml_value import parse_toml_value
 from sim.contacts import BODY, TAIL
 from sim.replay import replay
 from trex.evaluating import episodes_on, summarise
-from trex.genomes import read_genome
+from trex.genomes import merge_brain_fields, read_genome
 from trex.scenarios import scenarios
 
 
@@ -52,8 +52,11 @@ def main() -> None:
     changes = {}
     for item in args.brain:
         name, _, value = item.partition("=")
-        changes[name] = tomllib.loads(f"v = {value}")["v"]
-    brain = replace(best.brain, **changes)
+        ok, changes[name] = parse_toml_value(value)
+        if not ok:
+            sys.exit(f"--brain {item}: VALUE must be one TOML value (2.0, true, [1, 2])")
+    fields = merge_brain_fields(best.meta.extra.get("brain", {}), changes)
+    brain = brain_from_dict(fields) if changes else best.brain
     cp = np.load(os.path.join(args.run, "checkpoint.npz"), allow_pickle=False)
     pop, fit = cp["opt_population"], cp["opt_fitness"]
     order = np.argsort(-np.nan_to_num(fit, nan=-np.inf))
@@ -89,7 +92,7 @@ def main() -> None:
         note += f", with brain {changes}"
     extra = {**meta.extra, "picked": note}
     if changes:
-        extra["brain"] = {**extra.get("brain", {}), **changes}
+        extra["brain"] = fields
     meta = genome_io.GenomeMeta(meta.model, list(meta.joint_names), fitness=pick["score"],
                                 seed=meta.seed, extra=extra)
     genome_io.save(args.out, candidates[pick["candidate"]], meta)

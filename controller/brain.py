@@ -59,10 +59,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "stop_hold_m": (0, 100),
-    "stand_pitch_gain": (-10, 10),
-    "steer_gain": (-10, 10),
-    "steer_max": (0, 2.0), "knee_lead": (0, 1), "knee_lead_s": (0, 10),
-    "knee_unfold_s": (0, 10),
+    "stand_pitch_gain": (-10, 10), "steer_gain": (-10, 10), "steer_max": (0, 2.0),
+    "knee_lead": (0, 1), "knee_lead_s": (0, 10), "knee_unfold_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
     "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10),
     "yaw_deadband": (0, 1.0), "push_off": (0, 5), "eye_distance_filter_s": (0, 10)}
@@ -599,7 +597,7 @@ class Controller:
         rate does not jump when a reading goes or comes back, and no non-finite number
         can stay in the filter."""
         c = self.config
-        pitch = np.reshape(np.asarray(body.pitch, dtype=float), (self.population,))
+        pitch = self._pitch(body)
         seen = np.isfinite(pitch)
         error = np.where(seen, pitch - c.pitch_ref, 0.0)
         change = c.pitch_gain * error
@@ -621,10 +619,14 @@ class Controller:
         targets[:, self._steer_ankles] -= change[:, None]
         return targets
 
+    def _pitch(self, body: BodyState) -> np.ndarray:
+        """(P,): the sensed torso pitch, rad, nose-down positive (NaN or ±inf: no reading)."""
+        return np.reshape(np.asarray(body.pitch, dtype=float), (self.population,))
+
     def _stand(self, targets: np.ndarray, body: BodyState, gate: np.ndarray) -> np.ndarray:
         """Both ankles + stand_pitch_gain · (1 − gate) · pitch; a missing reading adds
         nothing."""
-        pitch = np.reshape(np.asarray(body.pitch, dtype=float), (self.population,))
+        pitch = self._pitch(body)
         lean = self.config.stand_pitch_gain * (1.0 - gate) * np.where(
             np.isfinite(pitch), pitch, 0.0)
         targets[:, self._steer_ankles] += lean[:, None]

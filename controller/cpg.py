@@ -105,17 +105,16 @@ class MatsuokaCpg:
 
     def reset(self, kick: np.ndarray | None = None) -> None:
         """Rest state plus a small asymmetric kick on x that picks the starting phase."""
-        self._buf[:] = 0.0
         if kick is None:
             kick = np.zeros(self.n)
             kick[0] = 0.1
-        self._buf[: self.n] = np.asarray(kick, dtype=float)[:, None]
+        self.restart(slice(None), kick)
 
-    def restart(self, rows: np.ndarray, kick: np.ndarray) -> None:
-        """The rows of `rows` (a (P,) mask) back to rest plus `kick`, the others untouched:
-        a network stilled for long has decayed to a symmetric state it cannot oscillate
-        out of."""
-        i = np.flatnonzero(rows)
+    def restart(self, rows: np.ndarray | slice, kick: np.ndarray) -> None:
+        """The rows `rows` (a (P,) mask, or a slice) back to rest plus `kick`, the others
+        untouched: a network stilled for long has decayed to a symmetric state it cannot
+        oscillate out of."""
+        i = rows if isinstance(rows, slice) else np.flatnonzero(rows)
         self._buf[:, i] = 0.0
         self._buf[: self.n, i] = np.asarray(kick, dtype=float)[:, None]
 

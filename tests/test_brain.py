@@ -238,12 +238,15 @@ def test_the_arrival_reflex_stills_the_legs_at_the_goal_and_nowhere_else():
         BrainConfig(stop_ramp_m=0.0)
 
 
-
-def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
+def _stopping_pair(**extra):
+    """The arrival reflex at 1 m + 1 m, plain and with `extra`, on one random genome."""
     g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
     cfg = dict(stop_radius_m=1.0, stop_ramp_m=1.0)
-    free, held = _controller(g, BrainConfig(**cfg)), _controller(
-        g, BrainConfig(**cfg, stop_hold_m=2.0))
+    return _controller(g, BrainConfig(**cfg)), _controller(g, BrainConfig(**cfg, **extra))
+
+
+def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
+    free, held = _stopping_pair(stop_hold_m=2.0)
 
     def at(ground_m: float):  # both eyes this far (ground distance) before the goal
         x = 15.0 - ground_m
@@ -266,10 +269,7 @@ def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
 
 
 def test_standing_balance_leans_the_ankles_only_as_the_legs_stop():
-    g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
-    cfg = dict(stop_radius_m=1.0, stop_ramp_m=1.0)
-    plain, lean = _controller(g, BrainConfig(**cfg)), _controller(
-        g, BrainConfig(**cfg, stand_pitch_gain=-0.5))
+    plain, lean = _stopping_pair(stand_pitch_gain=-0.5)
     pitch = 0.1  # nose down, rad
     far = body_state([[0, 0.3, 4], [0, -0.3, 4]], [[1, 0, 0], [1, 0, 0]], pitch=pitch)
     for _ in range(120):  # walking: the same brain, bit for bit
@@ -281,6 +281,7 @@ def test_standing_balance_leans_the_ankles_only_as_the_legs_stop():
     np.testing.assert_array_equal(a[[0, 1, 3, 4]], b[[0, 1, 3, 4]])  # hips and knees
     with pytest.raises(ConfigError, match="stop_radius_m"):
         BrainConfig(stand_pitch_gain=-0.5)
+
 
 @pytest.mark.parametrize("outputs", [("u_left", "u_right", "rate_scale", "hip_offset"),
                                      ("u_left", "u_right", "hip_offset", "output_gain")])
