@@ -59,7 +59,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "feedback_gain": (-100, 100), "hip_gain": (0, 10), "knee_gain": (0, 10),
     "temperature": (0, 100), "ramp_s": (0, 60), "dt": (0, 1), "distance_scale_m": (0, 1e4),
     "stop_radius_m": (0, 100), "stop_ramp_m": (0, 100), "stop_hold_m": (0, 100),
-    "stand_pitch_gain": (-10, 10), "steer_gain": (-10, 10), "steer_max": (0, 2.0),
+    "stop_filter_s": (0, 10), "stand_pitch_gain": (-10, 10), "steer_gain": (-10, 10),
+    "steer_max": (0, 2.0),
     "knee_lead": (0, 1), "knee_lead_s": (0, 10), "knee_unfold_s": (0, 10),
     "pitch_gain": (-10, 10), "pitch_ref": (-1, 1), "pitch_rate_gain": (-10, 10),
     "pitch_rate_s": (0, 10), "yaw_gain": (-10, 10), "yaw_max": (0, 10),
@@ -118,6 +119,14 @@ class BrainConfig:
     # or behind it walks away (measured). 0 = off: it walks on as soon as it is outside the
     # radius again, as for every genome before it.
     stop_hold_m: float = 0.0
+    # … judged on a steadier reading (docs/controller.md, "Stopping"): each eye's squared
+    # ground distance low-passed with this time constant (s) before the gate takes the
+    # nearer. From ~5 m up, a ground distance is the small leg of a long triangle: at
+    # 1.5 m, a 5 % range error moves it by ~0.9 m, so one noisy tick could close (and,
+    # with the hold, latch) the gate 0.5 m short of the goal. The square is filtered
+    # because it is linear in the squared range, so the noise averages out unbiased.
+    # 0 = the gate reads the sight as the network does, as for every genome before it.
+    stop_filter_s: float = 0.0
     # Standing balance (docs/controller.md, "Stopping"): as the arrival reflex stills the
     # legs, both ankles + stand_pitch_gain · (1 − gate) · pitch (rad, nose-down positive,
     # the sensed torso pitch), not taken back by the hips: the whole body leans about its
@@ -215,8 +224,9 @@ class BrainConfig:
             # it shapes the lead's fold; alone it would be a setting that silently does nothing
             raise ConfigError(f"brain.knee_unfold_s = {self.knee_unfold_s} needs the knee "
                               "lead: set brain.knee_lead above 0, or knee_unfold_s to 0")
-        if (self.stop_hold_m or self.stand_pitch_gain) and not self.stop_radius_m:
-            name = "stop_hold_m" if self.stop_hold_m else "stand_pitch_gain"
+        reflex = ("stop_hold_m", "stand_pitch_gain", "stop_filter_s")
+        if not self.stop_radius_m and any(getattr(self, n) for n in reflex):
+            name = next(n for n in reflex if getattr(self, n))
             raise ConfigError(f"brain.{name} = {getattr(self, name)} acts on the arrival "
                               f"reflex: set brain.stop_radius_m, or {name} to 0")
         if self.yaw_deadband and not self.yaw_gain:
@@ -353,6 +363,8 @@ class Controller:
         self._targets_of_t = self._target_map(roles).T.copy()
         sight = config.eye_distance_filter_s
         self._sight_alpha = -math.expm1(-config.dt / sight) if sight else 1.0
+        gate_s = config.stop_filter_s
+        self._gate_alpha = -math.expm1(-config.dt / gate_s) if gate_s else 1.0
         # Neuron-major features: y (4 rows), then the parameters (8) and a constant 1.
         self._features = np.zeros((4 + len(_COLUMNS) + 1, self.width))
         self._feedback = np.zeros((self.width, 4))
@@ -419,6 +431,8 @@ class Controller:
         self._arrived = np.zeros(self.population, dtype=bool)  # held stopped, stop_hold_m
         # The sight filter's state, (P, 2): each eye's filtered distance (NaN: no reading yet).
         self._sight = np.full((self.population, 2), np.nan)
+        # The gate's filter, (P, 2): each eye's filtered squared ground distance (NaN: none yet).
+        self._gate_sq = np.full((self.population, 2), np.nan)
 
     def _filtered_sight(self, geometry: EyeGeometry) -> EyeGeometry:
         """The eyes' distances low-passed over eye_distance_filter_s. An eye's first finite
@@ -431,6 +445,21 @@ class Controller:
         self._sight = np.where(seen, step, s)
         return EyeGeometry(np.where(seen, step, d).reshape(np.shape(geometry.distance)),
                            geometry.angle)
+
+    def _gate_distances(self, body: BodyState, geometry: EyeGeometry) -> np.ndarray:
+        """(P, 2): each eye's ground distance as the arrival gate judges it; with
+        stop_filter_s, the root of its low-passed square (unclipped, so that readings
+        below the eye's height average in too), started and held as the sight filter is."""
+        if not self.config.stop_filter_s:
+            return np.reshape(ground_distances(geometry, body), (self.population, 2))
+        dz = np.reshape(body.eye_pos[..., 2] - np.asarray(body.destination)[..., None, 2],
+                        (self.population, 2))
+        sq = np.reshape(geometry.distance, (self.population, 2)) ** 2 - dz**2
+        f = self._gate_sq
+        step = np.where(np.isfinite(f), f + self._gate_alpha * (sq - f), sq)
+        seen = np.isfinite(sq)
+        self._gate_sq = np.where(seen, step, f)
+        return np.sqrt(np.maximum(np.where(seen, step, sq), 0.0))
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""
@@ -450,8 +479,8 @@ class Controller:
     def _arrival_gate(self, body: BodyState, geometry: EyeGeometry) -> np.ndarray:
         """(P,): 1 far from the destination, falling to 0 inside the stop radius."""
         k = self.config.distance_scale_m / DISTANCE_NORM_M
-        ground = np.reshape(ground_distances(geometry, body), (self.population, 2))
-        d = np.fmin.reduce(ground, axis=1)  # one eye lost: the other still stops the legs
+        # one eye lost: the other still stops the legs
+        d = np.fmin.reduce(self._gate_distances(body, geometry), axis=1)
         c = self.config
         gate = (d - c.stop_radius_m * k) / (c.stop_ramp_m * k)
         gate = np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)  # both lost: walk on

@@ -268,6 +268,34 @@ def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
         BrainConfig(stop_hold_m=2.0)
 
 
+def test_the_gate_filter_keeps_range_noise_from_latching_a_stop_short_of_the_goal():
+    raw, steady = (_controller(np.random.default_rng(10).uniform(-4, 4, genome.N_GENES),
+                               BrainConfig(stop_radius_m=1.0, stop_hold_m=2.0, **extra))
+                   for extra in ({}, {"stop_filter_s": 0.5}))
+    noise = np.random.default_rng(3)
+
+    def at(ground_m: float):  # both eyes this far (ground distance) before the goal, 5 m up
+        x = 15.0 - ground_m
+        return body_state([[x, 0.3, 5], [x, -0.3, 5]], [[1, 0, 0], [1, 0, 0]])
+
+    def drive(c, body, noisy, ticks=240):  # the oscillator's activity at the end
+        for _ in range(ticks):
+            g = eye_geometry(body)
+            if noisy:  # 3 % range noise (robust draws up to 5 %), each eye and tick apart
+                g = g._replace(distance=g.distance * (1 + 0.03 * noise.standard_normal(2)))
+            c.tick(body, STANCE, g)
+        return np.abs(c.cpg.state[0, :4]).max()  # x of the one individual
+
+    far = at(14.0)
+    for _ in range(120):  # far from the goal: the same brain, bit for bit
+        np.testing.assert_array_equal(steady.tick(far, STANCE), raw.tick(far, STANCE))
+    # 2.2 m out, inside the ramp: a noisy tick reads ≤ 1 m and latches the raw gate
+    assert drive(raw, at(2.2), noisy=True) < 1e-3 < drive(steady, at(2.2), noisy=True)
+    assert drive(steady, at(0.8), noisy=False) < 1e-3  # at the goal it still stops
+    with pytest.raises(ConfigError, match="stop_radius_m"):
+        BrainConfig(stop_filter_s=0.5)
+
+
 def test_standing_balance_leans_the_ankles_only_as_the_legs_stop():
     plain, lean = _stopping_pair(stand_pitch_gain=-0.5)
     pitch = 0.1  # nose down, rad
