@@ -39,7 +39,7 @@ FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}", f"knee-lead/{m}", f"fine
 # folder -> figure -> (low, high); None: unbounded on that side. Issue 14's figure where the
 # committed gait meets it; "not yet": what it measured when committed, a little slack.
 FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
-    "tail": {  # the robust, steering tail gait with filtered sight (results/filtered-sight)
+    "tail": {  # the robust tail: the figures-first walk with the held, filtered stop
         "tail_share": (None, 0.25),  # the tail-support rule: it may rest on its tail …
         "tail_push_n_s": (None, 0.0),  # … but never be pushed along by it
         "head_neck_torso_share": (None, 0.0),
@@ -48,9 +48,9 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "abs_final_pitch_deg": (None, 20.0),
         "peak_ground_force_bw": (None, 2.5),
         "duty_factor_walking": (0.55, None),
-        "slip_per_distance": (None, 0.15),  # not yet: ≤ 0.10 (0.139)
-        "speed_until_arrival_m_s": (0.55, None),  # not yet: ≥ 0.8 (0.564)
-        "feet_off_fraction": (None, 0.005),  # not yet: 0 (on neither foot 0.1 % of the time)
+        "slip_per_distance": (None, 0.10),
+        "speed_until_arrival_m_s": (0.8, None),
+        "feet_off_fraction": (None, 0.0),
     },
     "biped": {  # the robust biped evolved with the balance reflex (results/balance-robust)
         "feet_share": (0.99, None),
