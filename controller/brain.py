@@ -423,6 +423,9 @@ class Controller:
         # The hip yaw reflex's targets, (P, 2) left, right, rad: set by every tick when
         # yaw_gain is on, None otherwise (the body then has no yaw to drive).
         self.yaw: np.ndarray | None = None
+        # The arrival gate of the last tick, (P,), 1 walking … 0 stopped: None without the
+        # reflex. For telemetry and tests; the tick has applied it already.
+        self.arrival_gate: np.ndarray | None = None
         # The balance reflex's rate filter: the last new reading (NaN: none yet), its
         # tick, and the filtered rate, (P,) each.
         self._last_pitch = np.full(self.population, np.nan)
@@ -688,6 +691,7 @@ class Controller:
         if self.config.stop_radius_m:
             gate = self._arrival_gate(body, body_geometry)
             pt[:4, :P] *= gate
+            self.arrival_gate = gate
         fb: float | np.ndarray = 0.0
         if self.config.feedback_gain:
             # The sanitised inputs carry the hip angles, so NaN sensors cannot leak in.

@@ -268,32 +268,81 @@ def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
         BrainConfig(stop_hold_m=2.0)
 
 
-def test_the_gate_filter_keeps_range_noise_from_latching_a_stop_short_of_the_goal():
-    raw, steady = (_controller(np.random.default_rng(10).uniform(-4, 4, genome.N_GENES),
-                               BrainConfig(stop_radius_m=1.0, stop_hold_m=2.0, **extra))
-                   for extra in ({}, {"stop_filter_s": 0.5}))
-    noise = np.random.default_rng(3)
+def _gate_pair(**extra):
+    """Two controllers on one random genome with the arrival reflex at 1 m + 1 m: the
+    gate reading the sight as it is, and through a 0.5 s filter."""
+    g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
+    return tuple(_controller(g, BrainConfig(stop_radius_m=1.0, **extra, **f))
+                 for f in ({}, {"stop_filter_s": 0.5}))
 
-    def at(ground_m: float):  # both eyes this far (ground distance) before the goal, 5 m up
-        x = 15.0 - ground_m
-        return body_state([[x, 0.3, 5], [x, -0.3, 5]], [[1, 0, 0], [1, 0, 0]])
+
+def _eyes_before_goal(ground_m: float, up_m: float = 5.0):
+    """Both eyes this far (ground distance) before the goal at (15, 0, 0), up_m up."""
+    x = 15.0 - ground_m
+    return body_state([[x, 0.3, up_m], [x, -0.3, up_m]], [[1, 0, 0], [1, 0, 0]])
+
+
+def _noisy(body, rng, relative=0.03):
+    """The eyes' reading with range noise, each eye and tick apart (robust draws ≤ 5 %)."""
+    g = eye_geometry(body)
+    return g._replace(distance=g.distance * (1 + relative * rng.standard_normal(2)))
+
+
+def test_the_gate_filter_keeps_range_noise_from_latching_a_stop_short_of_the_goal():
+    raw, steady = _gate_pair(stop_hold_m=2.0)
+    rng = np.random.default_rng(3)
 
     def drive(c, body, noisy, ticks=240):  # the oscillator's activity at the end
         for _ in range(ticks):
-            g = eye_geometry(body)
-            if noisy:  # 3 % range noise (robust draws up to 5 %), each eye and tick apart
-                g = g._replace(distance=g.distance * (1 + 0.03 * noise.standard_normal(2)))
-            c.tick(body, STANCE, g)
+            c.tick(body, STANCE, _noisy(body, rng) if noisy else None)
         return np.abs(c.cpg.state[0, :4]).max()  # x of the one individual
 
-    far = at(14.0)
+    far = _eyes_before_goal(14.0)
     for _ in range(120):  # far from the goal: the same brain, bit for bit
         np.testing.assert_array_equal(steady.tick(far, STANCE), raw.tick(far, STANCE))
     # 2.2 m out, inside the ramp: a noisy tick reads ≤ 1 m and latches the raw gate
-    assert drive(raw, at(2.2), noisy=True) < 1e-3 < drive(steady, at(2.2), noisy=True)
-    assert drive(steady, at(0.8), noisy=False) < 1e-3  # at the goal it still stops
+    near = _eyes_before_goal(2.2)
+    assert drive(raw, near, noisy=True) < 1e-3 < drive(steady, near, noisy=True)
+    assert drive(steady, _eyes_before_goal(0.8), noisy=False) < 1e-3  # at the goal, it stops
     with pytest.raises(ConfigError, match="stop_radius_m"):
         BrainConfig(stop_filter_s=0.5)
+
+
+def test_the_gate_filter_averages_the_squared_distance_without_bias():
+    # 1.5 m out the gate should read 0.5. The root of a noisy square, or a clip at 0, would
+    # pull it low (≈ 0.35 at 3 % noise); the filtered square does not.
+    raw, steady = _gate_pair()
+    rng = np.random.default_rng(4)
+    body = _eyes_before_goal(1.5)
+    gates = []
+    for _ in range(1200):
+        g = _noisy(body, rng)
+        raw.tick(body, STANCE, g)
+        steady.tick(body, STANCE, g)
+        gates.append((raw.arrival_gate[0], steady.arrival_gate[0]))
+    gates = np.array(gates[300:])
+    assert abs(gates[:, 1].mean() - 0.5) < 0.05
+    assert gates[:, 1].std() < 0.5 * gates[:, 0].std()  # and it is steadier
+
+
+def test_the_gate_filter_forgets_a_lost_eye_and_the_last_episode():
+    _, steady = _gate_pair()
+    near, far = _eyes_before_goal(0.8), _eyes_before_goal(2.2)
+    for _ in range(240):
+        steady.tick(near, STANCE)
+    assert steady.arrival_gate[0] == 0.0
+    # the left eye goes blind, the body is pushed back: the right eye alone judges it
+    g = eye_geometry(far)
+    blind_left = g._replace(distance=np.array([np.nan, g.distance[1]]))
+    for _ in range(600):
+        steady.tick(far, STANCE, blind_left)
+    assert steady.arrival_gate[0] == pytest.approx(1.0)
+    steady.reset(STANCE)  # a new episode starts from its own first reading
+    for _ in range(240):
+        steady.tick(near, STANCE)
+    steady.reset(STANCE)
+    steady.tick(far, STANCE)
+    assert steady.arrival_gate[0] == pytest.approx(1.0)
 
 
 def test_standing_balance_leans_the_ankles_only_as_the_legs_stop():

@@ -42,6 +42,9 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
     "tail": {  # the robust tail: the figures-first walk with the held, filtered stop
         "tail_share": (None, 0.25),  # the tail-support rule: it may rest on its tail …
         "tail_push_n_s": (None, 0.0),  # … but never be pushed along by it
+        # over 50 s only just (−2.2 kN·s): standing, feet and tail squeeze against each other
+        # (+54 kN·s from 12 s), so the walk itself is held too (docs/evolution.md)
+        "tail_push_walking_n_s": (None, 0.0),
         "head_neck_torso_share": (None, 0.0),
         "min_eye_distance_m": (None, 1.5),
         "final_eye_distance_m": (None, 1.5),  # arrives and stays
