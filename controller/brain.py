@@ -38,6 +38,7 @@ from controller.observation import (
     eye_geometry,
     ground_distances,
     raw_inputs,
+    squared_ground_distances,
 )
 
 CONTROL_DT = 1.0 / 60.0
@@ -224,11 +225,11 @@ class BrainConfig:
             # it shapes the lead's fold; alone it would be a setting that silently does nothing
             raise ConfigError(f"brain.knee_unfold_s = {self.knee_unfold_s} needs the knee "
                               "lead: set brain.knee_lead above 0, or knee_unfold_s to 0")
-        reflex = ("stop_hold_m", "stand_pitch_gain", "stop_filter_s")
-        if not self.stop_radius_m and any(getattr(self, n) for n in reflex):
-            name = next(n for n in reflex if getattr(self, n))
-            raise ConfigError(f"brain.{name} = {getattr(self, name)} acts on the arrival "
-                              f"reflex: set brain.stop_radius_m, or {name} to 0")
+        needs_stop = next((n for n in ("stop_hold_m", "stand_pitch_gain", "stop_filter_s")
+                           if getattr(self, n)), None)
+        if needs_stop and not self.stop_radius_m:
+            raise ConfigError(f"brain.{needs_stop} = {getattr(self, needs_stop)} acts on the "
+                              f"arrival reflex: set brain.stop_radius_m, or {needs_stop} to 0")
         if self.yaw_deadband and not self.yaw_gain:
             raise ConfigError(f"brain.yaw_deadband = {self.yaw_deadband} shapes the hip yaw "
                               "reflex: set brain.yaw_gain, or yaw_deadband to 0")
@@ -295,6 +296,16 @@ def brain_from_dict(d: object, where: str = "brain") -> BrainConfig:
         return BrainConfig(**d)
     except ConfigError as e:
         raise ConfigError(str(e).replace("brain.", f"{where}.", 1)) from None
+
+
+def _low_pass(state: np.ndarray, reading: np.ndarray, alpha: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """One step of a one-pole filter per element: (its new state, what it passes on). A
+    reading's first finite value starts its filter, so there is no lag from zero; a lost
+    reading (NaN, inf) passes through as it is and leaves the filter where it was."""
+    step = np.where(np.isfinite(state), state + alpha * (reading - state), reading)
+    seen = np.isfinite(reading)
+    return np.where(seen, step, state), np.where(seen, step, reading)
 
 
 def joint_roles(joint_names: tuple[str, ...]) -> dict[str, int]:
@@ -438,31 +449,20 @@ class Controller:
         self._gate_sq = np.full((self.population, 2), np.nan)
 
     def _filtered_sight(self, geometry: EyeGeometry) -> EyeGeometry:
-        """The eyes' distances low-passed over eye_distance_filter_s. An eye's first finite
-        reading starts its filter, so the episode begins without a lag from zero; a lost
-        reading (NaN, inf) passes through as it is and leaves the filter where it was."""
+        """The eyes' distances low-passed over eye_distance_filter_s (`_low_pass`)."""
         d = np.reshape(geometry.distance, (self.population, 2))
-        s = self._sight
-        step = np.where(np.isfinite(s), s + self._sight_alpha * (d - s), d)
-        seen = np.isfinite(d)
-        self._sight = np.where(seen, step, s)
-        return EyeGeometry(np.where(seen, step, d).reshape(np.shape(geometry.distance)),
-                           geometry.angle)
+        self._sight, out = _low_pass(self._sight, d, self._sight_alpha)
+        return EyeGeometry(out.reshape(np.shape(geometry.distance)), geometry.angle)
 
     def _gate_distances(self, body: BodyState, geometry: EyeGeometry) -> np.ndarray:
         """(P, 2): each eye's ground distance as the arrival gate judges it; with
         stop_filter_s, the root of its low-passed square (unclipped, so that readings
-        below the eye's height average in too), started and held as the sight filter is."""
+        below the eye's height average in too), through `_low_pass` as the sight is."""
         if not self.config.stop_filter_s:
             return np.reshape(ground_distances(geometry, body), (self.population, 2))
-        dz = np.reshape(body.eye_pos[..., 2] - np.asarray(body.destination)[..., None, 2],
-                        (self.population, 2))
-        sq = np.reshape(geometry.distance, (self.population, 2)) ** 2 - dz**2
-        f = self._gate_sq
-        step = np.where(np.isfinite(f), f + self._gate_alpha * (sq - f), sq)
-        seen = np.isfinite(sq)
-        self._gate_sq = np.where(seen, step, f)
-        return np.sqrt(np.maximum(np.where(seen, step, sq), 0.0))
+        sq = np.reshape(squared_ground_distances(geometry, body), (self.population, 2))
+        self._gate_sq, out = _low_pass(self._gate_sq, sq, self._gate_alpha)
+        return np.sqrt(np.maximum(out, 0.0))
 
     def parameter(self, name: str) -> np.ndarray:
         """This tick's value of one CPG parameter for every individual, shape (P,)."""

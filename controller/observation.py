@@ -43,11 +43,17 @@ def eye_geometry(state: BodyState) -> EyeGeometry:
     return EyeGeometry(distance, angle)
 
 
+def squared_ground_distances(geometry: EyeGeometry, state: BodyState) -> np.ndarray:
+    """Each eye's squared ground distance to the destination, (..., 2): the 3-D distance²
+    less the height difference², unclipped (a noisy range can read below the height)."""
+    dz = state.eye_pos[..., 2] - np.asarray(state.destination)[..., None, 2]
+    return geometry.distance**2 - dz**2
+
+
 def ground_distances(geometry: EyeGeometry, state: BodyState) -> np.ndarray:
     """Each eye's distance to the destination in the ground plane, (..., 2): the 3-D
     distance less the height difference (what arrival is judged by)."""
-    dz = state.eye_pos[..., 2] - np.asarray(state.destination)[..., None, 2]
-    return np.sqrt(np.maximum(geometry.distance**2 - dz**2, 0.0))
+    return np.sqrt(np.maximum(squared_ground_distances(geometry, state), 0.0))
 
 
 def nearest_ground_distance(geometry: EyeGeometry, state: BodyState) -> np.ndarray:

@@ -238,19 +238,25 @@ def test_the_arrival_reflex_stills_the_legs_at_the_goal_and_nowhere_else():
         BrainConfig(stop_ramp_m=0.0)
 
 
-def _stopping_pair(**extra):
-    """The arrival reflex at 1 m + 1 m, plain and with `extra`, on one random genome."""
+def _stopping_pair(base=None, **extra):
+    """The arrival reflex at 1 m + 1 m (and `base`), plain and with `extra`, on one random
+    genome."""
     g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
-    cfg = dict(stop_radius_m=1.0, stop_ramp_m=1.0)
+    cfg = dict(stop_radius_m=1.0, stop_ramp_m=1.0, **(base or {}))
     return _controller(g, BrainConfig(**cfg)), _controller(g, BrainConfig(**cfg, **extra))
+
+
+def _eyes_before_goal(ground_m: float, up_m: float = 5.0):
+    """Both eyes this far (ground distance) before the goal at (15, 0, 0), up_m up."""
+    x = 15.0 - ground_m
+    return body_state([[x, 0.3, up_m], [x, -0.3, up_m]], [[1, 0, 0], [1, 0, 0]])
 
 
 def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
     free, held = _stopping_pair(stop_hold_m=2.0)
 
-    def at(ground_m: float):  # both eyes this far (ground distance) before the goal
-        x = 15.0 - ground_m
-        return body_state([[x, 0.3, 4], [x, -0.3, 4]], [[1, 0, 0], [1, 0, 0]])
+    def at(ground_m: float):
+        return _eyes_before_goal(ground_m, up_m=4.0)
 
     def swing(c, body, ticks=240):
         return np.ptp(np.array([c.tick(body, STANCE) for _ in range(ticks)])[-60:],
@@ -268,18 +274,10 @@ def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
         BrainConfig(stop_hold_m=2.0)
 
 
-def _gate_pair(**extra):
-    """Two controllers on one random genome with the arrival reflex at 1 m + 1 m: the
-    gate reading the sight as it is, and through a 0.5 s filter."""
-    g = np.random.default_rng(10).uniform(-4, 4, genome.N_GENES)
-    return tuple(_controller(g, BrainConfig(stop_radius_m=1.0, **extra, **f))
-                 for f in ({}, {"stop_filter_s": 0.5}))
-
-
-def _eyes_before_goal(ground_m: float, up_m: float = 5.0):
-    """Both eyes this far (ground distance) before the goal at (15, 0, 0), up_m up."""
-    x = 15.0 - ground_m
-    return body_state([[x, 0.3, up_m], [x, -0.3, up_m]], [[1, 0, 0], [1, 0, 0]])
+def _gate_pair(**base):
+    """The stopping pair with the gate reading the sight as it is, and through a 0.5 s
+    filter."""
+    return _stopping_pair(base, stop_filter_s=0.5)
 
 
 def _noisy(body, rng, relative=0.03):
