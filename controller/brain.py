@@ -482,8 +482,11 @@ class Controller:
     def _arrival_gate(self, body: BodyState, geometry: EyeGeometry) -> np.ndarray:
         """(P,): 1 far from the destination, falling to 0 inside the stop radius."""
         k = self.config.distance_scale_m / DISTANCE_NORM_M
-        # one eye lost: the other still stops the legs
-        d = np.fmin.reduce(self._gate_distances(body, geometry), axis=1)
+        # one eye lost: the other still stops the legs. A lost eye may read NaN or ±inf
+        # (a camera's dropout); both count as no reading, so that +inf cannot release
+        # a held stop as if the goal were infinitely far.
+        eyes = self._gate_distances(body, geometry)
+        d = np.fmin.reduce(np.where(np.isfinite(eyes), eyes, np.nan), axis=1)
         c = self.config
         gate = (d - c.stop_radius_m * k) / (c.stop_ramp_m * k)
         gate = np.clip(np.nan_to_num(gate, nan=1.0), 0.0, 1.0)  # both lost: walk on

@@ -274,6 +274,22 @@ def test_the_held_stop_stays_stopped_until_the_body_is_well_away():
         BrainConfig(stop_hold_m=2.0)
 
 
+@pytest.mark.parametrize("lost", [np.nan, np.inf, -np.inf])
+def test_a_held_stop_stays_held_while_both_eyes_are_lost(lost):
+    _, held = _stopping_pair(stop_hold_m=2.0)
+    at = _eyes_before_goal(0.8)
+    for _ in range(240):
+        held.tick(at, STANCE)
+    assert held.arrival_gate[0] == 0.0
+    g = eye_geometry(at)
+    blind = g._replace(distance=np.full(2, lost))
+    with np.errstate(invalid="ignore"):
+        for _ in range(240):
+            held.tick(at, STANCE, blind)
+    assert held.arrival_gate[0] == 0.0
+    assert np.abs(held.cpg.state[0, :4]).max() < 1e-3  # the legs did not restart
+
+
 def _gate_pair(**base):
     """The stopping pair with the gate reading the sight as it is, and through a 0.5 s
     filter."""
