@@ -11,10 +11,14 @@ lengths (divided by the model's scale).
 With --scenarios (issue 15, item 7), also the success rate on held-out scenarios of that
 set at both sizes (`trex evaluate`'s rule and seed; the rig's scenarios scale with it):
 how much of a robust gait's robustness survives the trip to the rig.
+
+The rig has no hip yaw joints; a genome whose brain steers with them runs there with
+`yaw_gain = 0` and the output says `"rig_yaw_dropped": true`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -22,6 +26,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from calibration.scaling import adapt_brain, time_factor
+from sim.builder import yaw_actuators
 from sim.replay import replay, report
 from sim.variants import build_variant
 from trex.genomes import read_genome
@@ -44,7 +49,13 @@ def main() -> None:
     rig_model = build_variant("rig")
     s = rig_model.scale
     rig_steps = round(steps / time_factor(1.0, s))
-    rig = report(replay(rig_model, vec, adapt_brain(brain, 1.0, s), rig_steps)[0], rig_steps)
+    rig_brain = adapt_brain(brain, 1.0, s)
+    # The rig has six servos and no hip yaw: a gait that steers with the yaw goes there
+    # without it (and says so), the only body the rig's legs can give it.
+    yaw_dropped = bool(rig_brain.yaw_gain) and not yaw_actuators(rig_model.model).size
+    if yaw_dropped:
+        rig_brain = dataclasses.replace(rig_brain, yaw_gain=0.0, yaw_deadband=0.0)
+    rig = report(replay(rig_model, vec, rig_brain, rig_steps)[0], rig_steps)
     out = {
         "genome": path, "rig_scale": s, "rig_steps": rig_steps,
         "full_forward_m": full["forward_distance_m"],
@@ -55,6 +66,7 @@ def main() -> None:
         "rig_min_eye_full_size_equivalent_m": rig["min_eye_distance_m"] / s,
         "full_in_band": full["in_band_fraction"], "rig_in_band": rig["in_band_fraction"],
         "full_fell": full["fell"], "rig_fell": rig["fell"],
+        "rig_yaw_dropped": yaw_dropped,
     }
     if args.scenarios:
         from trex.evaluating import episodes_on, summarise
@@ -62,12 +74,12 @@ def main() -> None:
 
         chosen = scenarios(args.scenarios, args.episodes, args.seed, "evaluate")
         for label, model, b, n in (("full", full_model, brain, steps),
-                                   ("rig", rig_model, adapt_brain(brain, 1.0, s), rig_steps)):
+                                   ("rig", rig_model, rig_brain, rig_steps)):
             rep = summarise(path, label, args.scenarios, args.seed,
                             episodes_on(model, vec, b, n, chosen)[1])
             out[f"{label}_success_rate"] = rep.success_rate
             out[f"{label}_success_interval_95"] = list(rep.success_interval_95)
-            out[f"{label}_fell"] = sum(r["fell"] for r in rep.rows)
+            out[f"{label}_falls"] = sum(r["fell"] for r in rep.rows)  # of the scenarios
         out["scenarios"], out["episodes"], out["seed"] = args.scenarios, len(chosen), args.seed
     print(json.dumps(out, indent=2))
 
