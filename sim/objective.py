@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from controller.brain import CONTROL_DT
 from sim.builder import BuiltModel, build_spec
 from sim.contacts import GROUPS
 from sim.evaluator import EpisodeResult, PopulationEvaluator
@@ -37,14 +38,21 @@ WEIGHTS = {"slip": 1.0, "peak": 0.5, "speed": 2.0, "legs": 1.0, "tail_share": 1.
            "tail_push": 1.0, "duty": 1.0, "feet_off": 1.0}
 
 
-def shortfalls(r: EpisodeResult, scale: float, tail_may_touch: bool, walk: bool = False
-               ) -> dict[str, np.ndarray]:
+def shortfalls(r: EpisodeResult, scale: float, tail_may_touch: bool, walk: bool = False,
+               episode_s: float | None = None) -> dict[str, np.ndarray]:
     """Each figure's shortfall per individual (0 where met), before weighting; `walk`
-    adds the duty factor and the time on neither foot."""
+    adds the duty factor and the time on neither foot. With `episode_s` (the episode's
+    length), a body that fell before it arrived has its speed counted over the whole
+    episode, as if it lay where it fell: an early-stopped episode ends at the fall, and
+    a dive forward would otherwise read as a fast walk (a heavily weighted speed figure
+    then paid more for falling at once than for walking slowly)."""
     g = r.gait
     slip = np.nan_to_num(g.foot_slip_per_distance, nan=1.0)  # no travel: no walk
     share = np.nan_to_num(g.vertical_impulse_share, nan=0.0)
     speed = np.nan_to_num(g.speed_until_arrival_m_s, nan=0.0)
+    if episode_s:
+        short = r.fell & np.isnan(g.arrival_time_s) & (g.seconds < episode_s)
+        speed = np.where(short, speed * g.seconds / episode_s, speed)
     out = {
         "slip": np.maximum(0.0, slip - SLIP_PER_DISTANCE),
         "peak": np.maximum(0.0, g.peak_ground_force_bw - PEAK_BW) / PEAK_BW,
@@ -87,7 +95,8 @@ def selection_score(r: EpisodeResult, objective: str, weights: tuple[float, floa
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     k = (weights[1] + weights[2]) * steps
-    missed = shortfalls(r, scale, tail_may_touch, walk=objective == "walk")
+    missed = shortfalls(r, scale, tail_may_touch, walk=objective == "walk",
+                        episode_s=steps * CONTROL_DT)
     w = {**WEIGHTS, **(shortfall_weights or {})}
     cost = sum(w[name] * v for name, v in missed.items())
     return r.fitness - k * cost

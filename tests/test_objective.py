@@ -62,6 +62,22 @@ def test_each_missed_figure_costs_in_units_of_the_posture_reward(result, field, 
     np.testing.assert_allclose(cost, k * expected)
 
 
+def test_an_early_stopped_fall_is_no_fast_walk(result):
+    # 120 ticks = 2 s. A body that dived 0.8 m forward in 0.5 s and was stopped there
+    # (early stop) walked, over the episode, at 0.4 m/s, not 1.6.
+    met = _met(result)
+    n = len(met.fitness)
+    g = met.gait._replace(speed_until_arrival_m_s=np.full(n, 1.6),
+                          seconds=np.array([0.5, 2.0, 0.5, 0.5]),
+                          arrival_time_s=np.array([np.nan, np.nan, 0.4, np.nan]))
+    dived = met._replace(gait=g, fell=np.array([True, True, True, False]))
+    cost = met.fitness - selection_score(dived, "gait", (1, 1, 2), 120, 1.0, True)
+    k = (1 + 2) * 120
+    # only the first: the second fell at the end, the third arrived first, the fourth
+    # did not fall
+    np.testing.assert_allclose(cost, [k * 2.0 * 0.5, 0, 0, 0])
+
+
 def test_walk_holds_the_gait_to_a_walks_duty_factor_and_a_foot_always_down(result):
     """A hop (feet loaded 45 % of the time, 10 % of it on neither) costs under `walk`, not
     under `gait`; a walk that meets every figure keeps its E under both; no walking at all
