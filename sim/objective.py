@@ -12,6 +12,8 @@ walking_window): each foot's duty factor at least 0.55 (a walk's > 0.5 with a ma
 always a foot on the ground. Each shortfall is normalised so that missing a figure by its
 own size costs about K: a gait that falls short everywhere loses several times what any
 posture could earn, so the constraints come first and E ranks the gaits that meet them.
+Under early stop a fallen body's figures end at its fall; its speed until arrival is then
+counted over the whole episode, so that a dive cannot read as a fast walk.
 """
 
 from __future__ import annotations
