@@ -53,6 +53,8 @@ def shortfalls(r: EpisodeResult, scale: float, tail_may_touch: bool, walk: bool 
     share = np.nan_to_num(g.vertical_impulse_share, nan=0.0)
     speed = np.nan_to_num(g.speed_until_arrival_m_s, nan=0.0)
     if episode_s:
+        # only episodes cut short: a full-length one keeps its figure bit for bit (x·s/s
+        # may differ from x in the last place)
         short = r.fell & np.isnan(g.arrival_time_s) & (g.seconds < episode_s)
         speed = np.where(short, speed * g.seconds / episode_s, speed)
     out = {
