@@ -340,7 +340,7 @@ def _add_position_actuator(spec: mujoco.MjSpec, name: str, j: LegJoint, m: Morph
         act.set_to_position(kp=m.servo.kp, kv=m.servo.kv)
         limit = m.servo.force_limit
     else:
-        act.set_to_position(kp=k.torque(j.kp_nm_per_rad),
+        act.set_to_position(kp=k.torque(j.kp_nm_per_rad * m.actuator_stiffness_scale),
                             kv=k.damping(j.damping_nms_per_rad),
                             timeconst=k.time(m.target_timeconst_s))
         limit = k.torque(j.torque_limit_nm)

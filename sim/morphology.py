@@ -100,6 +100,10 @@ class Morphology:
     target_timeconst_s: float = CONTROL_DT
     elliptic_cone: bool = True
     impratio: float = 1.0
+    # × every position actuator's stiffness (kp), torque limits and damping kept. Stiff
+    # servos make the biped's fast walk hop: brief flights, one-footed landings that skid
+    # (docs/model.md, "Actuator stiffness").
+    actuator_stiffness_scale: float = 1.0
     contact_solref: tuple[float, float] = (0.02, 1.0)  # ground contact (time const, damping)
     # A yaw hinge at each hip, about the vertical, before the hip's own (docs/controller.md,
     # "The hip yaw"): what a walk whose feet grip turns with. Not a leg joint of the joint

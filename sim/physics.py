@@ -25,6 +25,7 @@ PHYSICS_FIELDS: dict[str, tuple[type, float, float]] = {
     "impratio": (float, 1.0, 100.0),  # friction's constraint impedance ÷ the normal's
     "target_timeconst_s": (float, 0.0, 0.1),  # the position targets' filter (0: steps)
     "elliptic_cone": (bool, 0, 1),
+    "actuator_stiffness_scale": (float, 0.2, 2.0),  # × the position actuators' kp
     # A body-plan switch, not physics, carried in this table because this table is what
     # every genome carries to rebuild its world (sim/morphology.py, hip_yaw).
     "hip_yaw": (bool, 0, 1),
@@ -94,6 +95,10 @@ def apply_physics(m: Morphology, physics: dict[str, object], where: str = "physi
         raise ConfigError(f"{where}.target_timeconst_s filters the position actuators' "
                           f"targets; model {m.name!r}'s servos follow their goal with "
                           f"their own loop (drop it)")
+    if out.servo is not None and out.actuator_stiffness_scale != m.actuator_stiffness_scale:
+        raise ConfigError(f"{where}.actuator_stiffness_scale scales the animal's position "
+                          f"actuators; model {m.name!r}'s servos take their gains from "
+                          f"--servo-params (drop it)")
     # MuJoCo quietly raises a contact time constant under two timesteps to two: refuse it
     # rather than run a ground other than the one asked for.
     if out.contact_solref[0] < 2 * out.timestep:
@@ -102,6 +107,13 @@ def apply_physics(m: Morphology, physics: dict[str, object], where: str = "physi
                           f"({2 * out.timestep:.4g} s at {out.physics_substeps} substeps); "
                           f"raise it or the substeps")
     return out
+
+
+def apart_from_own(m: Morphology, physics: dict[str, object]) -> dict[str, object]:
+    """`physics` without the fields at `m`'s own value: they change nothing, and a run or a
+    genome without them reads as the model's own physics."""
+    return {k: v for k, v in physics.items()
+            if (tuple(v) if isinstance(v, list) else v) != getattr(m, k)}
 
 
 def parse_setting(arg: str, flag: str = "--physics") -> tuple[str, object]:

@@ -102,3 +102,42 @@ def test_set_needs_out_and_out_needs_set(tmp_path, capsys):
     assert main(["genome", TAIL, "--set", "brain.steer_gain=1", "--out",
                  str(tmp_path / "x.txt")]) == 2
     assert "must end in .npz" in capsys.readouterr().err
+
+
+def test_a_physics_copy_records_it_and_replays_on_it(tmp_path, capsys):
+    """`--physics` sets the copy's recorded physics as `trex evolve --physics` sets a run's:
+    merged over the genome's own record, a field at the model's own value dropped."""
+    soft = tmp_path / "soft.npz"
+    assert main(["genome", "results/tail/best.npz", "--physics",
+                 "actuator_stiffness_scale=0.7", "--physics", "impratio=1",
+                 "--out", str(soft)]) == 0
+    a, b = trex.read_genome("results/tail/best.npz"), trex.read_genome(soft)
+    np.testing.assert_array_equal(a.vector, b.vector)
+    assert a.physics["impratio"] == 10.0 and "impratio" not in b.physics  # the tail's own 1
+    assert b.physics == {**{k: v for k, v in a.physics.items() if k != "impratio"},
+                         "actuator_stiffness_scale": 0.7}
+    assert b.meta.extra["edits"][-1]["physics"] == {"actuator_stiffness_scale": 0.7,
+                                                    "impratio": 1}
+    assert "actuator_stiffness_scale 0.7" in capsys.readouterr().out
+    steps = 90
+    assert trex.replay(soft, steps=steps).fitness != trex.replay(a.path, steps=steps).fitness
+    back = tmp_path / "back.npz"
+    assert main(["genome", str(soft), "--physics", "actuator_stiffness_scale=1",
+                 "--physics", "impratio=10", "--out", str(back)]) == 0
+    assert trex.read_genome(back).physics == a.physics
+    assert trex.replay(back, steps=steps).fitness == trex.replay(a.path, steps=steps).fitness
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--physics", "grip=2"], "physics: unknown setting 'grip'"),
+    (["--physics", "actuator_stiffness_scale=5"], "must be a number in [0.2, 2]"),
+    (["--physics", "impratio"], "give FIELD=VALUE"),
+])
+def test_a_bad_physics_setting_is_one_line_and_writes_nothing(tmp_path, capsys, argv, needle):
+    out = tmp_path / "x.npz"
+    assert main(["genome", TAIL, *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err
+    assert not list(tmp_path.iterdir())
+    assert main(["genome", TAIL, *argv]) == 2
+    assert "--physics needs --out" in capsys.readouterr().err

@@ -147,14 +147,20 @@ def merge_brain_fields(base: dict, changes: dict) -> dict:
 
 
 def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
-                out: str | os.PathLike[str]) -> GenomeFile:
+                out: str | os.PathLike[str],
+                physics: dict[str, object] | None = None) -> GenomeFile:
     """A copy of genome `path` at `out` (written atomically) with the brain fields in
     `brain` set — `{"mirror_right_turns": True}`, `{"ranges": {"rate_scale": [1, 2]}}` (a
     table merges into the brain's: this sets one range and keeps the others) — and its
-    genes untouched; every field is checked as a genome file's brain is. The change is
-    recorded in the copy's metadata (`extra.edits`, with the evolution's score, which the
-    copy no longer claims: its `fitness` is null)."""
+    genes untouched; every field is checked as a genome file's brain is. `physics`: fields
+    of its recorded physics set as `trex evolve --physics` sets a run's (sim/physics.py;
+    one at its model's own value drops it from the record), so the same genes can be
+    replayed on another physics. The change is recorded in the copy's metadata
+    (`extra.edits`, with the evolution's score, which the copy no longer claims: its
+    `fitness` is null)."""
     from controller.atomic import check_writable
+    from sim.physics import apart_from_own, apply_physics, check_physics
+    from sim.variants import VARIANTS
 
     g = read_genome(path)
     check_writable(out, "out", (".npz",))
@@ -167,9 +173,17 @@ def edit_genome(path: str | os.PathLike[str], brain: dict[str, object],
                           f"{type(edits).__name__}")
     fields = merge_brain_fields(g.meta.extra.get("brain", {}), brain)
     brain_from_dict(fields, "brain")  # one line naming the field, before anything is written
-    # The score was earned with the old brain: it moves into the edit's record.
-    extra = {**g.meta.extra, "brain": fields, "edits": [
-        *edits, {"from": g.path, "brain": brain, "fitness_before": g.meta.fitness}]}
+    body = VARIANTS[g.model]
+    own = apart_from_own(body, check_physics({**g.physics, **(physics or {})}))
+    apply_physics(body, own)
+    # The score was earned with the old brain and physics: it moves into the edit's record.
+    record: dict[str, object] = {"from": g.path, "brain": brain}
+    if physics:
+        record["physics"] = physics
+    extra = {k: v for k, v in g.meta.extra.items() if k != "physics"}
+    extra |= {"brain": fields, "edits": [*edits, {**record, "fitness_before": g.meta.fitness}]}
+    if own:
+        extra["physics"] = own
     meta = genome_io.GenomeMeta(g.meta.model, list(g.meta.joint_names),
                                 g.meta.layout_version, None, g.meta.seed, extra)
     genome_io.save(out, g.vector, meta)

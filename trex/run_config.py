@@ -181,14 +181,12 @@ def config_from_dict(raw: object, where: str | None = None) -> RunConfig:
     if d["objective_weights"] and d["objective"] == "paper":
         raise ConfigError(f"{at}objective_weights weigh the gait's shortfalls; objective "
                           f"paper has none (use gait or walk)")
-    from sim.physics import apply_physics, check_physics
+    from sim.physics import apart_from_own, apply_physics, check_physics
 
     body = morphology(d["model"])
-    physics = check_physics(d["physics"], f"{at}physics")
     # A field at the model's own value changes nothing: left out, the run and its genomes
     # read as the model's own physics (and resume as such).
-    d["physics"] = {k: v for k, v in physics.items()
-                    if (tuple(v) if isinstance(v, list) else v) != getattr(body, k)}
+    d["physics"] = apart_from_own(body, check_physics(d["physics"], f"{at}physics"))
     apply_physics(body, d["physics"], f"{at}physics")  # the pair as a whole (solref ≥ 2 steps)
     if d["servo_params"] is not None and d["model"] != "rig":
         raise ConfigError(f"{at}servo_params sets the rig's servos; model is {d['model']!r}")

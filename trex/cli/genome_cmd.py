@@ -1,4 +1,5 @@
-"""`trex genome`: what a genome file holds, and a copy with brain settings changed."""
+"""`trex genome`: what a genome file holds, and a copy with brain or physics settings
+changed."""
 
 from __future__ import annotations
 
@@ -18,8 +19,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", default=[], metavar="brain.FIELD=VALUE",
                    help="a brain setting for the copy, VALUE in TOML (-4.0, true, [1, 2]); "
                         "brain.ranges.NAME=[LOW, HIGH] for one range; repeatable")
+    p.add_argument("--physics", action="append", default=[], metavar="FIELD=VALUE",
+                   help="a physics setting for the copy, as trex evolve --physics takes it "
+                        "(e.g. actuator_stiffness_scale=0.7); repeatable")
     p.add_argument("--out", metavar="NEW.npz",
-                   help="where the copy goes (needed with --set; never the genome itself)")
+                   help="where the copy goes (needed with --set or --physics; never the "
+                        "genome itself)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(run=run)
 
@@ -42,19 +47,24 @@ def parse_setting(text: str) -> dict[str, object]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sim.physics import parse_setting as parse_physics
     from trex.genomes import describe_genome, edit_genome, merge_brain_fields
 
-    if args.set and args.out is None:
-        raise ConfigError("--set needs --out NEW.npz: the copy goes there, and the genome "
-                          "file itself is left as it is")
-    if args.out is not None and not args.set:
-        raise ConfigError("--out is where --set's copy goes; give --set brain.FIELD=VALUE")
+    edits = args.set or args.physics
+    if edits and args.out is None:
+        flag = "--set" if args.set else "--physics"
+        raise ConfigError(f"{flag} needs --out NEW.npz: the copy goes there, and the genome "
+                          f"file itself is left as it is")
+    if args.out is not None and not edits:
+        raise ConfigError("--out is where the copy goes; give --set brain.FIELD=VALUE or "
+                          "--physics FIELD=VALUE")
     path = args.genome
-    if args.set:
+    if edits:
         changes: dict = {}
         for text in args.set:
             changes = merge_brain_fields(changes, parse_setting(text))
-        path = edit_genome(args.genome, changes, args.out).path
+        settings = dict(parse_physics(text) for text in args.physics)
+        path = edit_genome(args.genome, changes, args.out, settings).path
     d = describe_genome(path)
     if args.json:
         print(json.dumps(d))
