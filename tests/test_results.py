@@ -33,7 +33,8 @@ from sim.variants import morphology
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 MODELS = ("tail", "biped", "anatomical")
-FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}", f"knee-lead/{m}", f"fine-physics/{m}")
+FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}", f"knee-lead/{m}", f"fine-physics/{m}",
+                                       f"figures-first/{m}")
            if (RESULTS / f / "replay.json").is_file()]
 
 # folder -> figure -> (low, high); None: unbounded on that side. Issue 14's figure where the
@@ -129,6 +130,18 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
         "slip_per_distance": (None, 0.10),
         "peak_ground_force_bw": (None, 2.5),
     },
+    "figures-first/biped": {  # softer actuators, a short start ramp, a stronger pitch-rate
+        # reflex (docs/evolution.md, "The biped on softer actuators"): issue 14's figures
+        "feet_share": (0.99, None),
+        "abs_final_pitch_deg": (None, 20.0),
+        "min_eye_distance_m": (None, 1.5),
+        "final_eye_distance_m": (None, 1.5),
+        "duty_factor_walking": (0.55, None),
+        "slip_per_distance": (None, 0.10),
+        "speed_until_arrival_m_s": (0.8, None),
+        "peak_ground_force_bw": (None, 2.5),
+        "feet_off_fraction": (None, 0.01),  # not yet: 0 (on neither foot 0.4 % of the time)
+    },
     "knee-lead/anatomical": {  # the knee lead: a limping walk (docs/evolution.md)
         "feet_share": (0.99, None),
         "tail_share": (None, 0.0),
@@ -159,7 +172,7 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
 CLOSEST_AGREES = {"tail": True, "biped": True, "paper/tail": False, "paper/biped": True,
                   "paper/anatomical": True, "knee-lead/tail": True,
                   "knee-lead/anatomical": True, "knee-lead/biped": True,
-                  "fine-physics/tail": True}
+                  "fine-physics/tail": True, "figures-first/biped": True}
 
 
 # E is bit for bit on the kind of machine that recorded it (tests/test_evolve_cli.py holds
