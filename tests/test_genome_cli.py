@@ -70,6 +70,9 @@ def test_a_no_op_edit_replays_bit_for_bit(tmp_path):
     (["--set", "brain.steer_gain=" + "9" * 400], "must be a finite number"),
     (["--set", "brain.ranges.u_left=[0.3, " + "9" * 400 + "]"], "two finite numbers"),
     (["--set", "brain.steer_gain=1\nt_r = 2"], "is not one TOML value"),
+    (["--physics", "grip=2"], "physics: unknown setting 'grip'"),
+    (["--physics", "actuator_stiffness_scale=5"], "must be a number in [0.2, 2]"),
+    (["--physics", "impratio"], "give FIELD=VALUE"),
 ])
 def test_a_bad_setting_is_one_line_and_writes_nothing(tmp_path, capsys, argv, needle):
     out = tmp_path / "x.npz"
@@ -97,6 +100,9 @@ def test_the_copy_never_overwrites_its_genome_nor_trusts_odd_metadata(tmp_path, 
 def test_set_needs_out_and_out_needs_set(tmp_path, capsys):
     assert main(["genome", TAIL, "--set", "brain.steer_gain=1"]) == 2
     assert "--set needs --out" in capsys.readouterr().err
+    for bad in ("grip=2", "actuator_stiffness_scale=5", "impratio"):
+        assert main(["genome", TAIL, "--physics", bad]) == 2
+        assert "--physics needs --out" in capsys.readouterr().err
     assert main(["genome", TAIL, "--out", str(tmp_path / "x.npz")]) == 2
     assert "give --set" in capsys.readouterr().err
     assert main(["genome", TAIL, "--set", "brain.steer_gain=1", "--out",
@@ -126,18 +132,3 @@ def test_a_physics_copy_records_it_and_replays_on_it(tmp_path, capsys):
                  "--physics", "impratio=10", "--out", str(back)]) == 0
     assert trex.read_genome(back).physics == a.physics
     assert trex.replay(back, steps=steps).fitness == trex.replay(a.path, steps=steps).fitness
-
-
-@pytest.mark.parametrize("argv, needle", [
-    (["--physics", "grip=2"], "physics: unknown setting 'grip'"),
-    (["--physics", "actuator_stiffness_scale=5"], "must be a number in [0.2, 2]"),
-    (["--physics", "impratio"], "give FIELD=VALUE"),
-])
-def test_a_bad_physics_setting_is_one_line_and_writes_nothing(tmp_path, capsys, argv, needle):
-    out = tmp_path / "x.npz"
-    assert main(["genome", TAIL, *argv, "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert needle in err and err.count("\n") == 1, err
-    assert not list(tmp_path.iterdir())
-    assert main(["genome", TAIL, *argv]) == 2
-    assert "--physics needs --out" in capsys.readouterr().err
