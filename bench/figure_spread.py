@@ -25,9 +25,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-FEET_SHARE = 0.99
-ARRIVED_M = 1.5
-PITCH_DEG = 20.0
+FEET_SHARE = 0.99  # issue 14: the feet carry ≥ 99 % of the weight
 
 
 def spread(genome: str, neighbours: int, width: float, seed: int) -> dict:
@@ -35,6 +33,7 @@ def spread(genome: str, neighbours: int, width: float, seed: int) -> dict:
     from sim.contacts import GROUPS
     from sim.evaluator import EpisodeSpec, PopulationEvaluator
     from sim.objective import PEAK_BW, SLIP_PER_DISTANCE, SPEED_M_S, TAIL_SHARE
+    from trex.evaluating import ARRIVAL_M, PITCH_DEG
     from trex.genomes import read_genome
 
     g = read_genome(genome)
@@ -47,7 +46,6 @@ def spread(genome: str, neighbours: int, width: float, seed: int) -> dict:
         r = ev.evaluate(np.vstack([g.vector[None], pop]))
     gait = r.gait
     share = gait.vertical_impulse_share
-    tail = GROUPS.index("tail")
     values = {
         "feet_share": share[:, GROUPS.index("feet")],
         "slip_per_distance": np.nan_to_num(gait.foot_slip_per_distance, nan=np.inf),
@@ -60,6 +58,7 @@ def spread(genome: str, neighbours: int, width: float, seed: int) -> dict:
     if g.morphology().tail_may_touch:
         # the tail-support rule (issue 14): it may rest on its tail, which carries at most
         # TAIL_SHARE of the weight and never pushes it along, over the 50 s or while walking
+        tail = GROUPS.index("tail")
         values["tail_share"] = share[:, tail]
         values["tail_push_n_s"] = gait.net_horizontal_impulse_n_s[:, tail]
         values["tail_push_walking_n_s"] = gait.net_horizontal_impulse_walking_n_s[:, tail]
@@ -73,7 +72,7 @@ def spread(genome: str, neighbours: int, width: float, seed: int) -> dict:
         "slip_per_distance": values["slip_per_distance"] <= SLIP_PER_DISTANCE,
         "peak_bw": values["peak_bw"] <= PEAK_BW,
         "speed_until_arrival_m_s": values["speed_until_arrival_m_s"] >= speed_min,
-        "final_eye_distance_m": values["final_eye_distance_m"] <= ARRIVED_M,
+        "final_eye_distance_m": values["final_eye_distance_m"] <= ARRIVAL_M * g.scale,
         "final_abs_pitch_deg": values["final_abs_pitch_deg"] <= PITCH_DEG,
         "never_fell": ~r.fell,
     }
