@@ -37,24 +37,32 @@ FOLDERS = [f for m in MODELS for f in (m, f"paper/{m}", f"knee-lead/{m}", f"fine
                                        f"figures-first/{m}")
            if (RESULTS / f / "replay.json").is_file()]
 
+Bounds = dict[str, tuple[float | None, float | None]]
+# Issue 14, item 6: the figures of a walk to the goal, for a gait that meets all of them.
+WALK: Bounds = {
+    "min_eye_distance_m": (None, 1.5),
+    "final_eye_distance_m": (None, 1.5),  # arrives and stays
+    "abs_final_pitch_deg": (None, 20.0),
+    "duty_factor_walking": (0.55, None),  # each foot down more than half the time …
+    "feet_off_fraction": (None, 0.0),  # … and always one on the ground
+    "slip_per_distance": (None, 0.10),
+    "speed_until_arrival_m_s": (0.8, None),
+    "peak_ground_force_bw": (None, 2.5),
+}
+# … and what carries the weight: the tail-support rule (it may rest on its tail, which never
+# pushes it along, nor does any other part than the feet touch) or a biped's feet
+TAIL_SUPPORT: Bounds = {"tail_share": (None, 0.25), "tail_push_n_s": (None, 0.0),
+                        "head_neck_torso_share": (None, 0.0)}
+FEET: Bounds = {"feet_share": (0.99, None)}
+
 # folder -> figure -> (low, high); None: unbounded on that side. Issue 14's figure where the
 # committed gait meets it; "not yet": what it measured when committed, a little slack.
-FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
+FIGURES: dict[str, Bounds] = {
     "tail": {  # the robust tail: the figures-first walk with the held, filtered stop
-        "tail_share": (None, 0.25),  # the tail-support rule: it may rest on its tail …
-        "tail_push_n_s": (None, 0.0),  # … but never be pushed along by it
+        **WALK, **TAIL_SUPPORT,
         # over 50 s only just (−2.2 kN·s): standing, feet and tail squeeze against each other
         # (+54 kN·s from 12 s), so the walk itself is held too (docs/evolution.md)
         "tail_push_walking_n_s": (None, 0.0),
-        "head_neck_torso_share": (None, 0.0),
-        "min_eye_distance_m": (None, 1.5),
-        "final_eye_distance_m": (None, 1.5),  # arrives and stays
-        "abs_final_pitch_deg": (None, 20.0),
-        "peak_ground_force_bw": (None, 2.5),
-        "duty_factor_walking": (0.55, None),
-        "slip_per_distance": (None, 0.10),
-        "speed_until_arrival_m_s": (0.8, None),
-        "feet_off_fraction": (None, 0.0),
     },
     "biped": {  # the robust biped evolved with the balance reflex (results/balance-robust)
         "feet_share": (0.99, None),
@@ -115,31 +123,14 @@ FIGURES: dict[str, dict[str, tuple[float | None, float | None]]] = {
     },
     "fine-physics/tail": {  # the knee-lead walk on its own physics (docs/evolution.md,
         # "A fourth and fifth stage"): every one of issue 14's figures, none "not yet"
-        "tail_share": (None, 0.25),
-        "tail_push_n_s": (None, 0.0),
+        **WALK, **TAIL_SUPPORT,
         # the whole episode's net includes the standing tail's preload, whose sign follows
         # the contact settings (the audit there); while walking it brakes in every variant
         "tail_push_walking_n_s": (None, 0.0),
-        "head_neck_torso_share": (None, 0.0),
-        "speed_until_arrival_m_s": (0.8, None),
-        "min_eye_distance_m": (None, 1.5),
-        "final_eye_distance_m": (None, 1.5),
-        "abs_final_pitch_deg": (None, 20.0),
-        "feet_off_fraction": (None, 0.0),
-        "duty_factor_walking": (0.55, None),
-        "slip_per_distance": (None, 0.10),
-        "peak_ground_force_bw": (None, 2.5),
     },
     "figures-first/biped": {  # softer actuators, a short start ramp, a stronger pitch-rate
         # reflex (docs/evolution.md, "The biped on softer actuators"): issue 14's figures
-        "feet_share": (0.99, None),
-        "abs_final_pitch_deg": (None, 20.0),
-        "min_eye_distance_m": (None, 1.5),
-        "final_eye_distance_m": (None, 1.5),
-        "duty_factor_walking": (0.55, None),
-        "slip_per_distance": (None, 0.10),
-        "speed_until_arrival_m_s": (0.8, None),
-        "peak_ground_force_bw": (None, 2.5),
+        **WALK, **FEET,
         "feet_off_fraction": (None, 0.01),  # not yet: 0 (on neither foot 0.4 % of the time)
     },
     "knee-lead/anatomical": {  # the knee lead: a limping walk (docs/evolution.md)
